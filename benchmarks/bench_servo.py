@@ -1,10 +1,12 @@
 """Virtual IBVS throughput: robot servo and free-flying camera, float32, jit(vmap(servo)).
 
-    python benchmarks/bench_servo.py [--scenarios 10000] [--steps 500] [--json FILE]
+    python benchmarks/bench_servo.py [--scenarios 10000] [--steps 500] [--cpu-devices N] [--json FILE]
 
 Rates are scenario-steps per second (one step = features of the 8 cube vertices, the
 interaction-matrix normal equations, for the robot also FK + camera Jacobian + the DLS
 inverse with its sigma_min estimate, and the integration). Compile time is reported apart.
+Scenarios: ``jv.scenarios.random`` (seed 0). ``--cpu-devices N`` splits the CPU into N XLA
+devices (``jaxvis.devices.split_cpu``; default 1) and shards the batch over them.
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from bench_direct import random_scenarios  # noqa: E402
 from harness import environment, measure, table, write_json  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
@@ -26,16 +27,26 @@ import jaxvis as jv  # noqa: E402
 S = importlib.import_module("jaxvis.servo")  # the package exports the function `servo`
 
 
+def shard(tree):
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    spec = NamedSharding(Mesh(jax.devices(), ("scenario",)), PartitionSpec("scenario"))
+    return jax.device_put(tree, spec)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scenarios", type=int, default=10000)
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--json", default="benchmarks/results/servo.json")
+    ap.add_argument("--cpu-devices", type=int, default=1)
+    ap.add_argument("--json", default=None, help="default benchmarks/results/servo[_<N>dev].json")
     args = ap.parse_args(argv)
+    jv.devices.split_cpu(args.cpu_devices)
+    args.json = args.json or f"benchmarks/results/servo{'' if args.cpu_devices == 1 else f'_{args.cpu_devices}dev'}.json"
     robot = jv.robots.crs_a465(dtype=jnp.float32)
     cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=jnp.float32)
-    scs = random_scenarios(robot, args.scenarios, dtype=jnp.float32)
+    scs = shard(jv.scenarios.random(robot, cam, args.scenarios, seed=0))
     cfg = S.ServoConfig(steps=args.steps, tolerance_px=0.0)  # never converge early: full work per step
     cases = [
         ("robot servo", jax.vmap(lambda s: S.servo(robot, cam, s, cfg))),

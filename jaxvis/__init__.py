@@ -4,7 +4,7 @@ Pure JAX functions for one instance (one configuration, one path, one camera); b
 with ``jax.vmap``. See the README for a tour and the design notes for conventions.
 """
 
-from . import cameras, interp, robots, se3, target
+from . import cameras, devices, interp, robots, scenarios, se3, target
 from .camera import Camera, image_margin, interaction_matrix, normalize, project
 from .direct import DirectResult, PathReport, evaluate_direct
 from .ik import IKSolution, branch_labels, ik
@@ -33,6 +33,7 @@ __all__ = [
     "boxes_vertices",
     "branch_labels",
     "cameras",
+    "devices",
     "evaluate_direct",
     "fk",
     "ik",
@@ -46,6 +47,7 @@ __all__ = [
     "plan_batch",
     "project",
     "robots",
+    "scenarios",
     "se3",
     "servo",
     "servo_camera",

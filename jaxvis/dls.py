@@ -14,8 +14,10 @@ import jax.numpy as jnp
 
 Array = jnp.ndarray
 
-#: Inverse power iterations per step for the smallest singular value of ``J_cam``.
-SIGMA_ITERS = 2
+#: Inverse power iterations per step for the smallest singular value of ``J_cam``: one is
+#: enough warm-started from the previous step (the eigenvector moves little in one step; the
+#: tests compare the estimate with an SVD along servo paths), and each more costs ~10% speed.
+SIGMA_ITERS = 1
 
 # --------------------------------------------------------------------------- small kernels
 

@@ -33,7 +33,7 @@ class Status(enum.IntEnum):
     DIRECT = 0  # a direct move (one IK branch, one scheme) keeps the target in view
     WAYPOINTS = 1  # waypoints from the servo path make every segment visible
     NO_IK = 2  # no IK branch of the goal pose is reachable within the joint limits
-    SERVO_FAILED = 3  # virtual IBVS did not converge cleanly (local minimum, limits, view, NaN)
+    SERVO_FAILED = 3  # virtual IBVS did not converge, lost the target from view, or hit a NaN
     WAYPOINTS_EXHAUSTED = 4  # max_depth reached with a segment still failing
     NOT_VISIBLE_AT_ENDS = 5  # the target is not fully in view at the start or the goal
     INVALID = 6  # non-finite input
@@ -143,7 +143,11 @@ def _assemble(robot, cam, scenario, cfg, direct, res, wp, b_end, q_nodes, count,
     q0 = jnp.asarray(scenario.q_initial)
     has_direct = direct.branch >= 0
     k, b = jnp.maximum(direct.scheme, 0), jnp.maximum(direct.branch, 0)
-    servo_ok = res.converged & ~res.joint_limit & ~res.lost_view & ~res.nan
+    # The servo's own path may leave the joint limits: only the waypoints taken from it are
+    # executed, and every segment between them is checked against the limits (a box, so a
+    # joint-linear segment between in-limit waypoints stays inside). ``servo_joint_limit``
+    # reports it; a servo that loses the target or does not converge gives no usable path.
+    servo_ok = res.converged & ~res.lost_view & ~res.nan
     status = jnp.where(
         ~_finite(scenario),
         Status.INVALID,
@@ -255,33 +259,82 @@ class _NoServo(NamedTuple):
     steps_used: Array
 
 
-def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 1024) -> Plan:
+def _mesh(devices):
+    from jax.sharding import Mesh
+
+    devs = list(jax.local_devices() if devices is None else devices)
+    if not devs:
+        raise ValueError("plan_batch: devices is empty")
+    return Mesh(np.asarray(devs), ("scenario",))
+
+
+def _put(tree, mesh):
+    """Shard the leading (scenario) axis of every leaf over the mesh."""
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    spec = NamedSharding(mesh, PartitionSpec("scenario"))
+    return jax.tree_util.tree_map(lambda x: jax.device_put(x, spec), tree)
+
+
+def _concat(trees):
+    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *trees)
+
+
+def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 1024,
+               devices=None) -> Plan:
     """Plan a batch (leading axis on every ``Scenario`` field); returns a ``Plan`` of numpy arrays.
 
     Validates first (``ValueError`` naming the field). The direct stage runs on every
-    scenario; the servo and waypoint stage only on those without a direct move whose ends are
-    visible and that have a valid IK branch, compacted and padded to ``chunk`` so each stage
-    compiles once per chunk size.
+    scenario in chunks of ``chunk``; the scenarios it leaves without a plan (ends visible, a
+    valid IK branch, no visible direct move) queue up, and the servo and waypoint stage runs on
+    full chunks of the queue (the last one padded), so it costs in proportion to the scenarios
+    that need it. Each chunk is sharded over ``devices`` (default: all local devices; ``chunk``
+    is rounded up to a multiple of their number). Every scenario is planned independently, so
+    results do not depend on ``chunk`` or the device count.
     """
     validate(robot, cam, scenarios, cfg)
+    if not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"plan_batch: chunk must be an int >= 1, got {chunk!r}")
+    mesh = _mesh(devices)
+    nd = mesh.devices.size
+    chunk = -(-int(chunk) // nd) * nd
     dt = jnp.asarray(robot.d).dtype
     sc_np = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=dt), scenarios)
     B = sc_np.q_initial.shape[0]
     direct_fn, full_fn, direct_plan_fn = _stage_fns(robot, cam, cfg)
-    out = []
+    out, queue = [], []  # queue: (global indices, scenarios, direct results) awaiting the servo
+
+    def run_servo(entries, final):
+        idx = np.concatenate([e[0] for e in entries])
+        sub, dsub = _concat([e[1] for e in entries]), _concat([e[2] for e in entries])
+        take = idx.size if final else chunk
+        for lo in range(0, take, chunk):
+            sl = np.arange(lo, min(lo + chunk, take))
+            full = full_fn(robot, cam, _put(_pad(_take(sub, sl), chunk), mesh), cfg,
+                           _put(_pad(_take(dsub, sl), chunk), mesh))
+            full = jax.tree_util.tree_map(np.asarray, full)
+            yield idx[sl], jax.tree_util.tree_map(lambda x, n=sl.size: x[:n], full)
+        rest = np.arange(take, idx.size)
+        entries[:] = [(idx[rest], _take(sub, rest), _take(dsub, rest))] if rest.size else []
+
+    done = []  # (global indices, full plans) from the servo stage
     for lo in range(0, B, chunk):
-        idx = np.arange(lo, min(lo + chunk, B))
-        sc = _pad(_take(sc_np, idx), chunk)
-        direct = direct_fn(robot, cam, sc, cfg)
-        plans = jax.tree_util.tree_map(np.array, direct_plan_fn(robot, cam, sc, cfg, direct))  # writable
+        n_real = min(chunk, B - lo)
+        sc = _pad(_take(sc_np, np.arange(lo, lo + n_real)), chunk)
+        sc_dev = _put(sc, mesh)
+        direct = direct_fn(robot, cam, sc_dev, cfg)
+        plans = jax.tree_util.tree_map(np.array, direct_plan_fn(robot, cam, sc_dev, cfg, direct))  # writable
         # Without the servo stage every scenario that needs it reads SERVO_FAILED.
-        need = np.nonzero(plans.status[: len(idx)] == Status.SERVO_FAILED)[0]
+        need = np.nonzero(plans.status[:n_real] == Status.SERVO_FAILED)[0]
         if need.size:
-            sub = _pad(_take(sc, need), chunk)
-            dsub = _pad(_take(direct, need), chunk)
-            full = jax.tree_util.tree_map(np.asarray, full_fn(robot, cam, sub, cfg, dsub))
-            for f, v in zip(Plan._fields, full):
-                getattr(plans, f)[need] = v[: need.size]
-        n_real = len(idx)
-        out.append(jax.tree_util.tree_map(lambda x, n_real=n_real: x[:n_real], plans))
-    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *out)
+            queue.append((lo + need, _take(sc, need), _take(jax.tree_util.tree_map(np.asarray, direct), need)))
+            if sum(e[0].size for e in queue) >= chunk:
+                done += list(run_servo(queue, final=False))
+        out.append(jax.tree_util.tree_map(lambda x, n=n_real: x[:n], plans))
+    if queue:
+        done += list(run_servo(queue, final=True))
+    plans = _concat(out)
+    for idx, full in done:
+        for f, v in zip(Plan._fields, full):
+            getattr(plans, f)[idx] = v
+    return plans

@@ -160,9 +160,10 @@ def _add(*terms):
     return out
 
 
-def link_transform(theta, d, a, alpha: float) -> Rt:
-    """Standard DH link transform as scalar kernels; ``alpha`` static."""
-    st, ct = se3.sincos(theta)
+def link_transform(theta, d, a, alpha: float, sc=None) -> Rt:
+    """Standard DH link transform as scalar kernels; ``alpha`` static; ``sc`` optional
+    precomputed ``(sin, cos)`` of ``theta`` (callers that materialize them once)."""
+    st, ct = se3.sincos(theta) if sc is None else sc
     ca, sa = _trig(alpha)
     zero = jnp.zeros_like(ct)
     R = (
@@ -180,9 +181,9 @@ def link_transform(theta, d, a, alpha: float) -> Rt:
     return Rt(R, (a * ct, a * st, d + zero))
 
 
-def _compose_link(T: Rt, theta, d, a, alpha: float) -> Rt:
+def _compose_link(T: Rt, theta, d, a, alpha: float, sc=None) -> Rt:
     """``T @ A(theta)`` exploiting the structure of ``A`` (third row ``[0, sa, ca]``)."""
-    st, ct = se3.sincos(theta)
+    st, ct = se3.sincos(theta) if sc is None else sc
     ca, sa = _trig(alpha)
     R, p = T
     out_R = []

@@ -237,12 +237,14 @@ def _keep_rt(keep, T: Rt) -> Rt:
 def _robot_view(robot: Robot, T_flange_cam: Rt, p0, q, keep=_ident):
     """Camera-frame points and the ``(6, n)`` camera-frame Jacobian (list of columns) at ``q``."""
     theta = q + robot.offset
-    T = _keep_rt(keep, link_transform(theta[0], robot.d[0], robot.a[0], robot.alpha[0]))
+    # sin/cos kept: otherwise each kept link entry's fusion re-evaluates the polynomial
+    sc = [tuple(keep(t) for t in se3.sincos(theta[i])) for i in range(robot.n)]
+    T = _keep_rt(keep, link_transform(theta[0], robot.d[0], robot.a[0], robot.alpha[0], sc[0]))
     axes, origins = [None], [None]  # joint 1: z0 = (0, 0, 1) at the origin of frame 0
     for i in range(1, robot.n):
         axes.append((T.R[2], T.R[5], T.R[8]))
         origins.append(T.p)
-        T = _keep_rt(keep, _compose_link(T, theta[i], robot.d[i], robot.a[i], robot.alpha[i]))
+        T = _keep_rt(keep, _compose_link(T, theta[i], robot.d[i], robot.a[i], robot.alpha[i], sc[i]))
     T_0_cam = _keep_rt(keep, se3.rt_compose(T, T_flange_cam))
     T_cam_0 = _keep_rt(keep, se3.rt_inverse(T_0_cam))
     Rc0 = T_cam_0.R
@@ -294,7 +296,7 @@ def servo(robot: Robot, cam: Camera, scenario: Scenario, cfg: ServoConfig = Serv
         jl = jnp.any((q < lo) | (q > hi))
         return feats, cols, uv, err, mmin, jl
 
-    def step(carry, _):
+    def step(carry, last):
         q, done, nan_seen, evec, lost, jlim, sing, used = carry
         keep = _keeper(q[0])
         feats, cols, uv, err, mmin, jl = look(q, keep)
@@ -306,8 +308,8 @@ def servo(robot: Robot, cam: Camera, scenario: Scenario, cfg: ServoConfig = Serv
         qdot = jnp.stack([_dot(c, y) for c in cols])
         q_next = q + cfg.dt * qdot
         bad = ~(jnp.all(jnp.isfinite(q_next)) & jnp.isfinite(err))
-        nan_seen = nan_seen | (bad & ~done)
-        stop = done | nan_seen
+        nan_seen = nan_seen | (bad & ~done & ~last) | (last & ~jnp.isfinite(err))
+        stop = done | nan_seen | last
         moving = ~stop
         q_new = jnp.where(stop, q, q_next)
         evec = [jnp.where(stop, a, b) for a, b in zip(evec, evec_new)]
@@ -319,27 +321,25 @@ def servo(robot: Robot, cam: Camera, scenario: Scenario, cfg: ServoConfig = Serv
         out = (q, jnp.stack(uv).reshape(N, 2), err, mu)
         return (q_new, done, nan_seen, evec, lost, jlim, sing, used), out
 
+    # ``steps + 1`` iterations, the last one only looks (records the final state, moves not):
+    # cheaper than looking again after the scan and concatenating the (large) recorded paths.
     f = jnp.zeros((), bool)
     carry0 = (q0, f, f, _initial_vector(q0[0]), f, f, f, jnp.zeros((), jnp.int32))
-    (qf, done, nan_seen, _, lost, jlim, sing, used), (qs, uvs, errs, mus) = jax.lax.scan(
-        step, carry0, None, length=cfg.steps
+    last = jnp.arange(cfg.steps + 1) == cfg.steps
+    (qf, done, nan_seen, _, lost, jlim, sing, used), (q_path, uv_path, err_path, mus) = jax.lax.scan(
+        step, carry0, last
     )
-    _, _, uvf, errf, mminf, jlf = look(qf, _keeper(qf[0]))
-    q_path = jnp.concatenate([qs, qf[None]], axis=0)
-    uv_path = jnp.concatenate([uvs, jnp.stack(uvf).reshape(1, N, 2)], axis=0)
-    err_path = jnp.concatenate([errs, errf[None]], axis=0)
-    nan_seen = nan_seen | ~jnp.isfinite(errf)
-    converged = (errf < cfg.tolerance_px) & ~nan_seen
+    converged = (err_path[-1] < cfg.tolerance_px) & ~nan_seen
     return ServoResult(
         q=q_path,
         uv=uv_path,
         error_px=err_path,
-        damping=mus,
+        damping=mus[:-1],
         converged=converged,
         steps_used=used,
         local_minimum=_stalled(err_path, cfg) & ~converged & ~nan_seen,
-        joint_limit=jlim | jlf,
-        lost_view=lost | (mminf < 0),
+        joint_limit=jlim,
+        lost_view=lost,
         near_singular=sing,
         nan=nan_seen,
     )

@@ -230,6 +230,11 @@ def test_robot_servo_reaches_the_goal_flange_pose(crs):
     rc = servo_camera(CAM, sc, S.ServoConfig(gain=2.0, steps=STEPS, tolerance_px=1e-4))
     # (joint-space Euler steps vs SE(3) exponential steps differ at O(dt): within 1 % of the error)
     np.testing.assert_allclose(np.asarray(r.uv[:40]), np.asarray(rc.uv[:40]), atol=0.01 * float(r.error_px[0]))
+    # ... so its image paths are near-straight too (quantified, as for the free camera)
+    dev, dev_cam = _straightness(r.uv), _straightness(rc.uv)
+    print(f"robot IBVS: max image-path deviation {dev:.4f} of the chord (free camera {dev_cam:.4f}), "
+          f"chords {float(r.error_px[0]):.0f} px")
+    assert dev < 0.05 and abs(dev - dev_cam) < 0.01
 
 
 def test_sigma_min_estimate_along_a_path_matches_svd(crs):
