@@ -259,6 +259,10 @@ class _NoServo(NamedTuple):
     steps_used: Array
 
 
+#: Scenarios per device are a multiple of this (a multiple of every CPU/GPU vector width).
+BLOCK = 64
+
+
 def _mesh(devices):
     from jax.sharding import Mesh
 
@@ -288,16 +292,19 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
     scenario in chunks of ``chunk``; the scenarios it leaves without a plan (ends visible, a
     valid IK branch, no visible direct move) queue up, and the servo and waypoint stage runs on
     full chunks of the queue (the last one padded), so it costs in proportion to the scenarios
-    that need it. Each chunk is sharded over ``devices`` (default: all local devices; ``chunk``
-    is rounded up to a multiple of their number). Every scenario is planned independently, so
-    results do not depend on ``chunk`` or the device count.
+    that need it. Each chunk is sharded over ``devices`` (default: all local devices).
+    ``chunk`` is rounded up to a multiple of ``BLOCK`` x the device count, so every device
+    works on whole blocks of ``BLOCK`` scenarios (no scalar remainder loops). Every scenario
+    is planned independently: statuses, branches and counts do not depend on ``chunk`` or the
+    device count; float values agree to the last few ulps (XLA's code for differently shaped
+    loops may round differently; tests/test_planner.py measures it).
     """
     validate(robot, cam, scenarios, cfg)
     if not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise ValueError(f"plan_batch: chunk must be an int >= 1, got {chunk!r}")
     mesh = _mesh(devices)
-    nd = mesh.devices.size
-    chunk = -(-int(chunk) // nd) * nd
+    unit = BLOCK * mesh.devices.size
+    chunk = -(-int(chunk) // unit) * unit
     dt = jnp.asarray(robot.d).dtype
     sc_np = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=dt), scenarios)
     B = sc_np.q_initial.shape[0]

@@ -15,9 +15,9 @@ Distributions (every one an option of ``random``; angles in degrees, lengths in 
   fills the image at 0.3 m: nearer draws are mostly rejected);
 * viewing direction (from the target to the camera): at the start a tilt from the vertical
   ``U(initial_tilt_deg)`` = ``U(0, 20)`` ("overhead") at an azimuth ``U(-180, 180)``; at
-  the goal a tilt ``U(goal_tilt_deg)`` = ``U(20, 60)`` (the out-of-plane rotation) at an
-  azimuth of ``U(±goal_azimuth_deg)`` = ``±180`` from the radial direction (base -> target;
-  0 = camera beyond the target looking back at the arm);
+  the goal a tilt ``U(goal_tilt_deg)`` = ``U(20, 60)`` (the out-of-plane rotation) at the
+  start's azimuth plus ``U(±azimuth_spread_deg)`` = ``±60`` (how far the camera travels
+  around the target);
 * roll about the optical axis: at the start ``U(-180, 180)`` from the reference frame
   below, at the goal the start's roll plus ``U(±roll_spread_deg)`` = ``±90`` (the in-plane
   rotation);
@@ -70,7 +70,7 @@ DEFAULTS = dict(
     distance_m=(0.32, 0.45),
     initial_tilt_deg=(0.0, 20.0),
     goal_tilt_deg=(20.0, 60.0),
-    azimuth_change_deg=60.0,
+    azimuth_spread_deg=60.0,
     roll_spread_deg=90.0,
     hand_eye_offset_m=0.05,
     border_px=10.0,
@@ -84,7 +84,7 @@ class Sample(NamedTuple):
 
     ``params``: a dict of ``(n,)`` arrays a study stores as columns: ``target_radius_m``,
     ``target_height_m``, ``initial_distance_m``, ``goal_distance_m``, ``initial_tilt_deg``,
-    ``goal_tilt_deg``, ``goal_azimuth_deg``, ``roll_change_deg``, ``hand_eye_offset_m``,
+    ``goal_tilt_deg``, ``azimuth_change_deg``, ``roll_change_deg``, ``hand_eye_offset_m``,
     ``attempt`` (index of the accepted draw).
     """
 
@@ -116,7 +116,7 @@ def _options(opts: dict) -> dict:
             if not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"scenarios.random: attempts must be an int >= 1, got {v!r}")
             out[k] = int(v)
-        elif k in ("target_azimuth_deg", "azimuth_change_deg", "roll_spread_deg", "target_size_m", "border_px"):
+        elif k in ("target_azimuth_deg", "azimuth_spread_deg", "roll_spread_deg", "target_size_m", "border_px"):
             lo, hi = _range(k, v)
             if lo != hi or lo < 0:
                 raise ValueError(f"scenarios.random: {k} must be one number >= 0, got {v!r}")
@@ -165,7 +165,7 @@ def _draw(robot: Robot, cam: Camera, key, o: dict, dtype):
     tilt1 = U(ks[7], tuple(a * deg for a in o["goal_tilt_deg"]))
     psi0 = U(ks[8], (-np.pi, np.pi))
     # the goal's azimuth relative to the start's: how far the camera travels around the target
-    psi1 = psi0 + U(ks[9], (-o["azimuth_change_deg"] * deg, o["azimuth_change_deg"] * deg))
+    psi1 = psi0 + U(ks[9], (-o["azimuth_spread_deg"] * deg, o["azimuth_spread_deg"] * deg))
     roll0 = U(ks[10], (-np.pi, np.pi))
     droll = U(ks[11], (-o["roll_spread_deg"] * deg, o["roll_spread_deg"] * deg))
     offset = U(ks[12], o["hand_eye_offset_m"])

@@ -107,13 +107,14 @@ def test_failure_statuses(jplan):
 
 
 def test_plan_batch_equals_a_loop_of_plan_and_validates(jplan):
-    cases = [WAYPOINT_CASE, DIRECT_CASE, ([-0.131, -0.297, 0.289], -0.394), ([0.0, 0.0, 0.3], 0.2)]
+    # two chunks of 3, each with a scenario for the servo stage (queued across chunks)
+    cases = [WAYPOINT_CASE, DIRECT_CASE, ([-0.131, -0.297, 0.289], -0.394), ([0.0, 0.0, 0.3], 0.2), WAYPOINT_CASE]
     setups = [_setup(*c) for c in cases]
     robot, cam = setups[0][0], setups[0][1]
     scs = [s[2] for s in setups]
     batch = jax.tree_util.tree_map(lambda *x: np.stack(x), *scs)
     plans = plan_batch(robot, cam, batch, CFG, chunk=3)  # two chunks, the second padded
-    assert isinstance(plans.status, np.ndarray) and plans.status.shape == (4,)
+    assert isinstance(plans.status, np.ndarray) and plans.status.shape == (5,)
     for i, sc in enumerate(scs):
         one = jplan(robot, cam, sc, CFG)
         assert int(plans.status[i]) == int(one.status)
@@ -125,3 +126,36 @@ def test_plan_batch_equals_a_loop_of_plan_and_validates(jplan):
     bad.T_ee_cam[2, 0, 0] = 3.0
     with pytest.raises(ValueError, match=r"scenario.T_ee_cam\[2\]"):
         plan_batch(robot, cam, bad, CFG)
+
+
+_TWO_DEVICES = r"""
+import jax, numpy as np, dataclasses
+jax.config.update("jax_num_cpu_devices", 2)
+import jax.numpy as jnp
+import jaxvis as jv
+robot = jv.robots.crs_a465(dtype=jnp.float32)
+cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=jnp.float32)
+cfg = jv.PlanConfig(samples=64, max_frames=0, servo_steps=200)
+sc = jax.tree_util.tree_map(np.asarray, jv.scenarios.random(robot, cam, 12, seed=1))
+one = jv.plan_batch(robot, cam, sc, cfg, chunk=6, devices=jax.devices()[:1])  # blocks of 64
+two = jv.plan_batch(robot, cam, sc, cfg, chunk=6, devices=jax.devices())
+for f in one._fields:
+    a = getattr(one, f)
+    for b in (getattr(two, f),):
+        if a.dtype.kind in "biu":
+            assert np.array_equal(a, b), f  # every decision identical
+        else:  # values to the last float32 ulps (XLA codegen differs with the loop shapes)
+            fin = np.isfinite(a)
+            assert np.array_equal(fin, np.isfinite(b)) and np.allclose(a[fin], b[fin], rtol=2e-6, atol=2e-3), f
+print("statuses", sorted(set(int(s) for s in one.status)))
+"""
+
+
+def test_plan_batch_is_independent_of_the_device_count():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    statuses = eval(out.stdout.strip().split("statuses", 1)[1])
+    assert len(statuses) >= 2  # a mix (direct and servo-stage plans), not one trivial outcome
