@@ -78,6 +78,10 @@ def main(argv=None) -> int:
     ex.add_argument("--focal-mm", type=float, default=3.0, help="lens focal length in mm (default 3)")
     ex.add_argument("--border-px", type=float, default=10.0, help="forbidden image border in px")
     ex.set_defaults(func=_example)
+    demo = sub.add_parser("demo", help="the paper's experiment end to end: table, figures (PNG) and JSON")
+    demo.add_argument("--out", default="jaxvis-demo", help="output directory (default ./jaxvis-demo)")
+    demo.add_argument("--json", default=None, help="JSON report file (default OUT/demo.json)")
+    demo.set_defaults(func=lambda a: __import__("jaxvis.demo", fromlist=["run"]).run(a.out, a.json))
     args = parser.parse_args(argv)
     return args.func(args)
 

@@ -255,3 +255,33 @@ def random(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
     task index, so ``random(..., n=10, start=10)`` continues ``random(..., n=10)``.
     """
     return sample(robot, camera, n, seed, start, **options).scenario
+
+
+# --------------------------------------------------------------------------- the paper's setup
+
+
+def paper(reduced_fov: bool = False, dtype=None):
+    """The reconstructed setup of the paper's experiment: ``(robot, camera, scenario, config)``.
+
+    The CRS-A465, the Sony XC-HR70 with the lens of ``jaxvis/data/paper_scenario.json`` (with
+    ``reduced_fov`` its field of view narrowed by 33 %, ``paper.FOV_SCALE``), the frozen scenario
+    found by ``experiments/find_paper_scenario.py`` (its seed and candidate index are in the
+    data file) and ``paper.PAPER_CONFIG``. See ``jaxvis.paper`` for what each claim means.
+    """
+    from . import cameras, robots
+    from . import paper as paper_mod
+
+    data = paper_mod.frozen_data()
+    if data is None:
+        raise RuntimeError("the frozen paper scenario (jaxvis/data/paper_scenario.json) is missing from this install")
+    robot = robots.crs_a465() if dtype is None else robots.crs_a465(dtype=dtype)
+    dt = jnp.asarray(robot.d).dtype
+    cam = cameras.xc_hr70(focal_mm=data["lens_mm"], dtype=dt)
+    if reduced_fov:
+        cam = cam.with_fov_scale(paper_mod.FOV_SCALE)
+    sc = Scenario(
+        q_initial=jnp.asarray(data["q_initial"], dt), T_cam_obj_initial=jnp.asarray(data["T_cam_obj_initial"], dt),
+        T_cam_obj_goal=jnp.asarray(data["T_cam_obj_goal"], dt), T_ee_cam=jnp.asarray(data["T_ee_cam"], dt),
+        points_obj=box_vertices(jnp.zeros(3, dt), 0.2),
+    )
+    return robot, cam, sc, paper_mod.PAPER_CONFIG

@@ -1,0 +1,83 @@
+"""The paper's experiment: the frozen scenario's claims, `jaxvis demo` end to end, view geometry."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import jaxvis as jv
+from jaxvis import figures, paper
+from jaxvis.demo import run as run_demo
+
+#: Claims the frozen scenario does not meet (a documented near miss: see the module notes of
+#: experiments/find_paper_scenario.py and the note on the issue). Anything else failing is a bug.
+KNOWN_MISSES = {"significant in-plane and out-of-plane rotation"}
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    assert run_demo(out) == 0
+    return out, json.loads((out / "demo.json").read_text())
+
+
+def test_demo_writes_its_figures_and_json(demo):
+    out, rep = demo
+    for name in ("fig3_direct.png", "fig4_direct_reduced_fov.png", "fig5_ibvs.png", "fig6_waypoints.png",
+                 "ibvs_joints.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
+    assert {"ik", "direct", "reduced_fov", "servo", "waypoints", "claims"} <= set(rep)
+    assert {"solutions", "within_limits", "branches"} <= set(rep["ik"])
+    assert {"label", "q", "within_limits", "joint_travel"} <= set(rep["ik"]["branches"][0])
+    assert set(paper.ALL_SCHEMES) <= set(rep["direct"]) and set(paper.ALL_SCHEMES) <= set(rep["reduced_fov"]["direct"])
+    assert {"visible_branches", "chosen_branch", "chosen_is_min_travel", "min_margin_px"} <= set(rep["direct"]["linear"])
+    assert {"converged", "steps", "path_points", "damping_active"} <= set(rep["servo"])
+    assert {"count", "configurations_sent", "q", "all_segments_visible", "min_margin_px", "scheme"} <= set(rep["waypoints"])
+    wp = np.asarray(rep["waypoints"]["q"])
+    assert wp.shape == (rep["waypoints"]["configurations_sent"], 6)
+    robot, _, sc, _ = jv.scenarios.paper()
+    np.testing.assert_allclose(wp[0], np.asarray(sc.q_initial), atol=1e-12)  # from the start ...
+    goal = [b["q"] for b in rep["ik"]["branches"] if b["within_limits"]]
+    assert min(np.abs(wp[-1] - np.asarray(g)).max() for g in goal) < 1e-9  # ... to an exact IK solution
+
+
+def test_the_frozen_scenario_meets_every_claim_but_the_known_misses(demo):
+    _, rep = demo
+    failed = {c["claim"] for c in rep["claims"] if not c["pass"]}
+    assert failed == KNOWN_MISSES, rep["claims"]
+    # the headline numbers, independently of check()'s wording
+    assert rep["ik"]["solutions"] == 8 and rep["ik"]["within_limits"] == 4
+    assert rep["direct"]["linear"]["visible_branches"] == 2 and rep["direct"]["linear"]["chosen_is_min_travel"]
+    assert rep["reduced_fov"]["direct"]["linear"]["visible_branches"] == 0
+    assert rep["reduced_fov"]["fov_reduction"] == pytest.approx(0.33, abs=0.005)
+    assert rep["servo"]["converged"] and rep["servo"]["damping_active"] and rep["servo"]["path_points"] > 1000
+    assert rep["waypoints"]["status"] == "WAYPOINTS" and rep["waypoints"]["configurations_sent"] == 3
+    assert all(m >= 0 for m in rep["waypoints"]["segment_margins_px"])
+
+
+def test_waypoint_plan_passes_a_ten_times_finer_check(demo):
+    """The demo's waypoint plan, re-checked with 10x the planner's samples (numpy projection)."""
+    _, rep = demo
+    robot, cam, sc, cfg = jv.scenarios.paper(reduced_fov=True)
+    q, _ = figures.waypoint_path(np.asarray(rep["waypoints"]["q"]), samples_per_segment=10 * cfg.samples)
+    uv, z = figures.image_path(robot, cam, sc, q)
+    b = float(cfg.border_px)
+    assert np.all(z > 0)
+    assert uv[..., 0].min() >= b and uv[..., 0].max() <= float(cam.width) - b
+    assert uv[..., 1].min() >= b and uv[..., 1].max() <= float(cam.height) - b
+
+
+def test_view_rotation_separates_twist_and_swing():
+    T0 = np.eye(4)
+    T0[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down
+    T1 = T0.copy()
+    T1[:3, :3] = T0[:3, :3] @ np.asarray(jv.se3.rot_z(np.radians(40.0)))
+    assert [float(x) for x in paper.view_rotation(T0, T1)] == pytest.approx([40.0, 0.0], abs=1e-6)
+    T2 = T0.copy()
+    T2[:3, :3] = T0[:3, :3] @ np.asarray(jv.se3.rot_x(np.radians(35.0)))
+    assert [float(x) for x in paper.view_rotation(T0, T2)] == pytest.approx([0.0, 35.0], abs=1e-6)
+    assert float(paper.tilt_from_vertical(T0)) == pytest.approx(0.0, abs=1e-6)
+    assert float(paper.tilt_from_vertical(T2)) == pytest.approx(35.0, abs=1e-6)
