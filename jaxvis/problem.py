@@ -120,10 +120,12 @@ def validate(robot: Robot, cam, scenario: Scenario, cfg: PlanConfig) -> None:
     lo, hi = np.asarray(robot.qlim, float).T
     out = (q < lo - 1e-9) | (q > hi + 1e-9)
     if out.any():
-        j = int(np.argwhere(out)[0][-1])
+        first = np.argwhere(out.reshape(-1, n))[0]  # (scenario, joint) of the first offender
+        i, j = int(first[0]), int(first[1])
+        where = f"[{i}]" if q.ndim > 1 else ""
         raise ValueError(
-            f"scenario.q_initial: joint {j + 1} = {q.reshape(-1, n)[:, j].tolist()[:3]} rad is outside its limits "
-            f"[{lo[j]:.4g}, {hi[j]:.4g}]"
+            f"scenario.q_initial{where}: joint {j + 1} = {q.reshape(-1, n)[i, j]:.6g} rad is outside its limits "
+            f"[{lo[j]:.4g}, {hi[j]:.4g}] ({int(out.reshape(-1, n).any(axis=1).sum())} scenario(s) affected)"
         )
     for name in ("T_cam_obj_initial", "T_cam_obj_goal", "T_ee_cam"):
         se3.check_transform(f"scenario.{name}", getattr(scenario, name))

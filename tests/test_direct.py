@@ -187,8 +187,14 @@ def test_validate_names_the_field(crs):
     bad_R[0, 0] = 2.0
     with pytest.raises(ValueError, match="scenario.T_ee_cam.*orthonormal"):
         validate(crs, cam, dataclasses.replace(sc, T_ee_cam=bad_R), cfg)
-    with pytest.raises(ValueError, match="scenario.q_initial: joint 2"):
+    with pytest.raises(ValueError, match="scenario.q_initial: joint 2 = 3 rad"):
         validate(crs, cam, dataclasses.replace(sc, q_initial=np.array([0, 3.0, 0, 0, 0, 0])), cfg)
+    # in a batch: the offending scenario's index and value, not the first rows' values
+    qs = np.tile(np.asarray(sc.q_initial), (4, 1))
+    qs[2, 4] = -2.5
+    batch = jax.tree_util.tree_map(lambda x: np.stack([np.asarray(x)] * 4), sc)
+    with pytest.raises(ValueError, match=r"scenario.q_initial\[2\]: joint 5 = -2.5 rad .*1 scenario"):
+        validate(crs, cam, dataclasses.replace(batch, q_initial=qs), cfg)
     with pytest.raises(ValueError, match="scenario.points_obj.*NaN"):
         validate(crs, cam, dataclasses.replace(sc, points_obj=np.full((1, 3), np.nan)), cfg)
     with pytest.raises(ValueError, match="cfg.border_px"):
