@@ -30,9 +30,9 @@ A draw is accepted when the start pose has an in-limit IK branch, the goal pose 
 all 8 vertices are in the image with ``border_px`` (default 10 px) at both ends. With the
 defaults, the CRS-A465 and a 3 mm lens about 1 draw in 4 is accepted (the goal's joint limits
 reject most), so each task tries ``attempts`` (default 32) draws and keeps the first accepted
-one; ``accepted`` in ``sample`` says which tasks found none (about 1 in 10^4 with the
-defaults): they keep the last draw with ``q_initial`` clipped into the limits, and planning
-reports them as ``NOT_VISIBLE_AT_ENDS`` or ``NO_IK``.
+one; ``accepted`` in ``sample`` says which tasks found none (1 of 20,000 at seeds 0 and 1
+with the defaults): they keep the last draw with ``q_initial`` clipped into the limits, and
+planning reports them as ``NOT_VISIBLE_AT_ENDS`` or ``NO_IK``.
 
 Reproducibility: task ``i`` depends only on ``(seed, i)`` and the dtype (its key is
 ``fold_in(PRNGKey(seed), i)``, threefry, identical on every backend), so chunked or sharded
