@@ -15,13 +15,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import se3
-from .camera import Camera, margin_px
+from .camera import Camera
 from .direct import DirectResult, _joint_path_report, _segment, evaluate_direct
 from .problem import PlanConfig, Scenario, validate
 from .robot import Robot, jacobian
 from .servo import ServoConfig, servo
-from .visibility import MIN_DEPTH_M, min_margin_at, prepare_view
+from .visibility import min_margin_at, pose_margin, prepare_view
 from .waypoints import compact, split_recursively
 
 Array = jnp.ndarray
@@ -85,12 +84,7 @@ def ends_visible(robot: Robot, cam: Camera, scenario: Scenario, border_px) -> Ar
     T_base_obj = scenario.T_base_obj(robot)
     view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
     start = min_margin_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px)
-    P = jnp.asarray(scenario.points_obj)
-    p = se3.transform_points(jnp.asarray(scenario.T_cam_obj_goal), P)
-    z = p[:, 2]
-    zs = jnp.where(z > MIN_DEPTH_M, z, MIN_DEPTH_M)
-    goal = jnp.min(margin_px(cam, cam.fx * p[:, 0] / zs + cam.cx, cam.fy * p[:, 1] / zs + cam.cy, z,
-                             border_px, MIN_DEPTH_M))
+    goal = pose_margin(cam, scenario.T_cam_obj_goal, scenario.points_obj, border_px)
     return (start >= 0) & (goal >= 0)
 
 

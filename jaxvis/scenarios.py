@@ -52,12 +52,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import se3
-from .camera import Camera, margin_px
+from .camera import Camera
 from .ik import ik
 from .problem import Scenario
 from .robot import Robot
 from .target import box_vertices
-from .visibility import MIN_DEPTH_M
+from .visibility import pose_margin
 
 Array = jnp.ndarray
 
@@ -180,14 +180,6 @@ def _draw(robot: Robot, cam: Camera, key, o: dict, dtype):
     return T_base_obj, T_ee_cam, T_base_cam0, T_base_cam1, params
 
 
-def _view_margin(cam: Camera, T_cam_obj, points_obj, border_px):
-    p = se3.transform_points(T_cam_obj, points_obj)
-    z = p[:, 2]
-    zs = jnp.where(z > MIN_DEPTH_M, z, MIN_DEPTH_M)
-    m = margin_px(cam, cam.fx * p[:, 0] / zs + cam.cx, cam.fy * p[:, 1] / zs + cam.cy, z, border_px, MIN_DEPTH_M)
-    return jnp.min(m)
-
-
 def _one(robot: Robot, cam: Camera, key, o: dict, dtype):
     """One accepted-or-last draw for one task key (``attempts`` draws, first accepted)."""
     points = box_vertices(jnp.zeros(3, dtype), o["target_size_m"])
@@ -208,8 +200,8 @@ def _one(robot: Robot, cam: Camera, key, o: dict, dtype):
         q0 = jnp.clip(sol0.q[jnp.argmax(score)], lo, hi)  # clip: only changes a rejected draw
         T_cam_obj0 = se3.inverse(T0) @ T_base_obj
         T_cam_obj1 = se3.inverse(T1) @ T_base_obj
-        seen = (_view_margin(cam, T_cam_obj0, points, o["border_px"]) >= 0) & (
-            _view_margin(cam, T_cam_obj1, points, o["border_px"]) >= 0)
+        seen = (pose_margin(cam, T_cam_obj0, points, o["border_px"]) >= 0) & (
+            pose_margin(cam, T_cam_obj1, points, o["border_px"]) >= 0)
         ok = jnp.any(v0) & jnp.any(v1) & seen
         sc = Scenario(q_initial=q0, T_cam_obj_initial=T_cam_obj0, T_cam_obj_goal=T_cam_obj1, T_ee_cam=T_ee_cam,
                       points_obj=points)

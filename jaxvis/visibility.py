@@ -60,6 +60,16 @@ def point_margins(robot: Robot, cam: Camera, view, q: Array, border_px) -> list:
     return out
 
 
+def pose_margin(cam: Camera, T_cam_obj: Array, points_obj: Array, border_px) -> Array:
+    """Minimum signed margin ``()`` px of the target points seen from the relative pose
+    ``T_cam_obj`` (no robot: e.g. a goal view, or a drawn camera pose)."""
+    p = se3.transform_points(jnp.asarray(T_cam_obj), jnp.asarray(points_obj))
+    z = p[:, 2]
+    zs = jnp.where(z > MIN_DEPTH_M, z, MIN_DEPTH_M)
+    return jnp.min(margin_px(cam, cam.fx * p[:, 0] / zs + cam.cx, cam.fy * p[:, 1] / zs + cam.cy, z,
+                             border_px, MIN_DEPTH_M))
+
+
 def margins_at(robot: Robot, cam: Camera, view, q: Array, border_px) -> Array:
     """Signed margins ``(N,)`` px of every target point at configuration ``q``."""
     return jnp.stack(point_margins(robot, cam, view, q, border_px))
