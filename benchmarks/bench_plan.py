@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from harness import environment, write_json  # noqa: E402
+from harness import environment, results_path, write_json  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
 from jaxvis.planner import Status, plan, plan_batch  # noqa: E402
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     jv.devices.split_cpu(args.cpu_devices)
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
-    args.json = args.json or f"benchmarks/results/plan{'' if args.cpu_devices == 1 else f'_{args.cpu_devices}dev'}.json"
+    args.json = args.json or results_path("plan", args.cpu_devices)
     dtype = jnp.dtype(args.dtype)
     robot = jv.robots.crs_a465(dtype=dtype)
     cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=dtype)

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from harness import environment, measure, table, write_json  # noqa: E402
+from harness import environment, measure, results_path, table, write_json  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
 
@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="default benchmarks/results/servo[_<N>dev].json")
     args = ap.parse_args(argv)
     jv.devices.split_cpu(args.cpu_devices)
-    args.json = args.json or f"benchmarks/results/servo{'' if args.cpu_devices == 1 else f'_{args.cpu_devices}dev'}.json"
+    args.json = args.json or results_path("servo", args.cpu_devices)
     robot = jv.robots.crs_a465(dtype=jnp.float32)
     cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=jnp.float32)
     scs = shard(jv.scenarios.random(robot, cam, args.scenarios, seed=0))

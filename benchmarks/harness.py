@@ -67,6 +67,11 @@ def measure(fn, *args, repeats: int = 7) -> dict:
     }
 
 
+def results_path(name: str, cpu_devices: int = 1) -> str:
+    """``benchmarks/results/<name>.json``, or ``<name>_<N>dev.json`` for N CPU devices."""
+    return f"benchmarks/results/{name}{'' if cpu_devices == 1 else f'_{cpu_devices}dev'}.json"
+
+
 def write_json(path, payload: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

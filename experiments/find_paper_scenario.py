@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import json
 import sys
 import time
@@ -116,7 +117,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     robot32 = jv.robots.crs_a465(dtype=jnp.float32)
-    cfg32 = dataclass_replace(paper.PAPER_CONFIG, schemes=("linear",))
+    cfg32 = dataclasses.replace(paper.PAPER_CONFIG, schemes=("linear",))
     fn = stage_fns(robot32, cfg32)
     examined, funnel = 0, {"direct_claims": 0, "plan_claims": 0, "all_claims": 0}
     found = best = None
@@ -186,12 +187,6 @@ def main(argv=None) -> int:
         same = same and np.allclose(frozen["q_initial"], data["q_initial"], atol=1e-12)
         print("matches the frozen scenario" if same else "differs from the frozen scenario (use --write to freeze)")
     return 0
-
-
-def dataclass_replace(obj, **kw):
-    import dataclasses
-
-    return dataclasses.replace(obj, **kw)
 
 
 if __name__ == "__main__":

@@ -10,8 +10,6 @@ import jax
 import numpy as np
 
 from . import figures, paper, scenarios
-from .planner import servo_config
-from .servo import servo
 
 
 def _branch_table(rep: dict) -> str:
@@ -43,7 +41,7 @@ def _figures(robot, cam, sc, cfg, rep, out: Path) -> list[Path]:
             figures.draw_image(ax, c, uv, z, cfg.border_px, b["label"])
         fig.suptitle(title, fontsize=10)
         written.append(figures.save(fig, out / name))
-    res = jax.jit(servo)(robot, small, sc, servo_config(cfg))
+    res = paper.servo_path(robot, small, sc, cfg)  # already compiled (and run) by report()
     n = int(res.steps_used) + 1
     q_servo = np.asarray(res.q, float)[:n]
     fig, ax = plt.subplots(figsize=(4.5, 3.6))

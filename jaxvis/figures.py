@@ -1,31 +1,27 @@
 """Figures in the style of the paper's Figs. 3-6: image trajectories of the target's vertices.
 
 Every function takes numpy data and a matplotlib ``Axes`` or writes a PNG; the data come from
-``image_path`` (pixels of the points along a joint path, float64 numpy reference maths, so a
-figure does not depend on the planner's float32 kernels).
+``image_path`` (pixels of the points along a joint path: the library's FK, then a plain numpy
+projection, independent of the planner's visibility kernels).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+
+from .robot import fk
 
 
 def _fk(robot, q):
-    """Flange poses ``(S, 4, 4)`` of joint rows ``q`` ``(S, n)`` (standard DH, numpy)."""
-    d, a, off = (np.asarray(x, float) for x in (robot.d, robot.a, robot.offset))
-    alpha = np.asarray(robot.alpha, float)
-    T = np.broadcast_to(np.asarray(robot.T_base, float), (q.shape[0], 4, 4)).copy()
-    for i in range(q.shape[1]):
-        th = q[:, i] + off[i]
-        ct, st, ca, sa = np.cos(th), np.sin(th), np.cos(alpha[i]), np.sin(alpha[i])
-        A = np.zeros((q.shape[0], 4, 4))
-        A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * ca, st * sa, a[i] * ct
-        A[:, 1, 0], A[:, 1, 1], A[:, 1, 2], A[:, 1, 3] = st, ct * ca, -ct * sa, a[i] * st
-        A[:, 2, 1], A[:, 2, 2], A[:, 2, 3], A[:, 3, 3] = sa, ca, d[i], 1.0
-        T = T @ A
-    return T @ np.asarray(robot.T_tool, float)
+    """Flange poses ``(S, 4, 4)`` of joint rows ``q`` ``(S, n)`` (the library's FK, vmapped)."""
+    return np.asarray(_FK(robot, jnp.asarray(q, jnp.asarray(robot.d).dtype)), float)
+
+
+_FK = jax.jit(jax.vmap(fk, in_axes=(None, 0)))
 
 
 def image_path(robot, cam, scenario, q_path) -> tuple[np.ndarray, np.ndarray]:

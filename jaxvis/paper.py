@@ -91,6 +91,11 @@ def _jitted(name, fn):
     return _JIT[name]
 
 
+def servo_path(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig = PAPER_CONFIG):
+    """The virtual servo of the plan's settings (one compiled function per process)."""
+    return _jitted("servo", servo)(robot, cam, scenario, servo_config(cfg))
+
+
 def _direct_table(res, labels, in_limits, schemes) -> dict:
     m = np.asarray(res.paths.min_margin, float)
     vis = np.asarray(res.visible) & in_limits[None, :]
@@ -132,7 +137,7 @@ def report(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig = PAPE
     plans = {c: _jitted(f"plan_{c}", plan)(robot, small, scenario, dataclasses.replace(cfg, criterion=c))
              for c in criteria}
     p = plans[criteria[0]]
-    res = _jitted("servo", servo)(robot, small, scenario, servo_config(cfg))
+    res = servo_path(robot, small, scenario, cfg)
     T0, T1 = camera_poses(robot, scenario)
     in_plane, out_of_plane = view_rotation(T0, T1)
     fov, fov_small = [float(x) for x in cam.fov_deg()], [float(x) for x in small.fov_deg()]
