@@ -1,13 +1,13 @@
 """Planner throughput: ``plan_batch`` on random scenarios with the default configuration.
 
-    python benchmarks/bench_plan.py [--n 4096] [--chunk 1024] [--cpu-devices N] [--json FILE]
+    python benchmarks/bench_plan.py [--n 4096] [--chunk 256] [--cpu-devices N] [--json FILE]
 
 Scenarios: ``jv.scenarios.random`` (seed 1, default options), planned with the default
 ``PlanConfig``, in float32 unless ``--dtype float64``.
 Reports plans/s over the batch (first call apart: it compiles), the status mix (the servo
 stage only runs where no direct move works), the latency of one scenario, and peak memory
 (peak resident set size of the process). ``--cpu-devices N`` splits the CPU into N XLA
-devices (``jaxvis.devices.split_cpu``), over which ``plan_batch`` shards each chunk.
+devices (``jaxvis.devices.split_cpu``), over which ``plan_batch`` spreads its blocks.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from jaxvis.planner import Status, plan, plan_batch  # noqa: E402
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=4096)
-    ap.add_argument("--chunk", type=int, default=1024)
+    ap.add_argument("--chunk", type=int, default=256)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cpu-devices", type=int, default=1)
     ap.add_argument("--dtype", choices=("float32", "float64"), default="float32")

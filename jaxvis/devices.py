@@ -1,8 +1,8 @@
-"""Using every CPU core: one XLA CPU device per core, so sharded batches run side by side.
+"""Using every CPU core: one XLA CPU device per core, so batches run side by side.
 
 XLA CPU parallelizes a single device's loops only partly (each small fused loop is split
 over the threads and synchronized, which costs more than it gains at jaxvis's loop sizes);
-``plan_batch`` and the studies shard the scenario axis over all local devices, so splitting
+``plan_batch`` and the studies spread blocks of scenarios over all local devices, so splitting
 the host into one device per core lets each core run its own share without that traffic.
 On this project's 2-core benchmark machine that took the robot servo from 3.4 M to 5.4 M
 scenario-steps/s (benchmarks/bench_servo.py). GPUs are unaffected (the setting only concerns

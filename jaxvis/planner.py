@@ -253,89 +253,118 @@ class _NoServo(NamedTuple):
     steps_used: Array
 
 
-#: Scenarios per device are a multiple of this (a multiple of every CPU/GPU vector width).
+#: Scenarios per call are a multiple of this (a multiple of every CPU/GPU vector width).
 BLOCK = 64
 
 
-def _mesh(devices):
-    from jax.sharding import Mesh
-
+def _devices(devices) -> list:
     devs = list(jax.local_devices() if devices is None else devices)
     if not devs:
         raise ValueError("plan_batch: devices is empty")
-    return Mesh(np.asarray(devs), ("scenario",))
-
-
-def _put(tree, mesh):
-    """Shard the leading (scenario) axis of every leaf over the mesh."""
-    from jax.sharding import NamedSharding, PartitionSpec
-
-    spec = NamedSharding(mesh, PartitionSpec("scenario"))
-    return jax.tree_util.tree_map(lambda x: jax.device_put(x, spec), tree)
+    return devs
 
 
 def _concat(trees):
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *trees)
 
 
-def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 1024,
+class _Pool:
+    """Blocks of ``chunk`` scenarios sent round-robin to the devices, one call per block.
+
+    Every device runs the same single-device executable on the same block shape, so a
+    scenario's result is bitwise the same whatever the device count or its neighbours (a
+    program partitioned over several devices is compiled differently and rounds differently).
+    Each device has a host thread that issues its calls, so the first call's compilation (one
+    per device) runs in parallel too; the calls themselves return at once (async dispatch).
+    """
+
+    def __init__(self, devs, robot, cam, cfg):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.devs, self.turn = devs, 0
+        self.consts = [jax.device_put((robot, cam, cfg), d) for d in devs]
+        self.threads = [ThreadPoolExecutor(1, thread_name_prefix=f"jaxvis-{d}") for d in devs]
+
+    def next(self) -> int:
+        self.turn += 1
+        return (self.turn - 1) % len(self.devs)
+
+    def submit(self, i: int, work, *args):
+        """``work(call, *args)`` on device ``i``'s thread; ``call(fn, sc, *rest)`` runs a stage."""
+        robot, cam, cfg = self.consts[i]
+
+        def run():
+            placed = jax.device_put(args, self.devs[i])
+            return work(lambda fn, sc, *rest: fn(robot, cam, sc, cfg, *rest), *placed)
+
+        return self.threads[i].submit(run)
+
+    def close(self):
+        for t in self.threads:
+            t.shutdown()
+
+
+def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 256,
                devices=None) -> Plan:
     """Plan a batch (leading axis on every ``Scenario`` field); returns a ``Plan`` of numpy arrays.
 
     Validates first (``ValueError`` naming the field). The direct stage runs on every
-    scenario in chunks of ``chunk``; the scenarios it leaves without a plan (ends visible, a
-    valid IK branch, no visible direct move) queue up, and the servo and waypoint stage runs on
-    full chunks of the queue (the last one padded), so it costs in proportion to the scenarios
-    that need it. Each chunk is sharded over ``devices`` (default: all local devices).
-    ``chunk`` is rounded up to a multiple of ``BLOCK`` x the device count, so every device
-    works on whole blocks of ``BLOCK`` scenarios (no scalar remainder loops). Every scenario
-    is planned independently: statuses, branches and counts do not depend on ``chunk`` or the
-    device count; float values agree to the last few ulps (XLA's code for differently shaped
-    loops may round differently; tests/test_planner.py measures it).
+    scenario in blocks of ``chunk`` (rounded up to a multiple of ``BLOCK``); the scenarios it
+    leaves without a plan (ends visible, a valid IK branch, no visible direct move) queue up,
+    and the servo and waypoint stage runs on full blocks of the queue (the last one padded), so
+    it costs in proportion to the scenarios that need it. Blocks go round-robin to ``devices``
+    (default: all local devices), which work in parallel. Every scenario is planned
+    independently and every call has the same shape, so for a given ``chunk`` the results are
+    bitwise identical whatever the batch, the order, or the device count (tests/test_planner.py).
     """
     validate(robot, cam, scenarios, cfg)
     if not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise ValueError(f"plan_batch: chunk must be an int >= 1, got {chunk!r}")
-    mesh = _mesh(devices)
-    unit = BLOCK * mesh.devices.size
-    chunk = -(-int(chunk) // unit) * unit
+    chunk = -(-int(chunk) // BLOCK) * BLOCK
     dt = jnp.asarray(robot.d).dtype
     sc_np = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=dt), scenarios)
     B = sc_np.q_initial.shape[0]
     direct_fn, full_fn, direct_plan_fn = _stage_fns(robot, cam, cfg)
-    out, queue = [], []  # queue: (global indices, scenarios, direct results) awaiting the servo
+    pool = _Pool(_devices(devices), robot, cam, cfg)
 
-    def run_servo(entries, final):
-        idx = np.concatenate([e[0] for e in entries])
-        sub, dsub = _concat([e[1] for e in entries]), _concat([e[2] for e in entries])
-        take = idx.size if final else chunk
+    def _direct_stage(call, sc):
+        direct = call(direct_fn, sc)
+        return direct, call(direct_plan_fn, sc, direct)
+    out, queue, pending = [], [], []  # queue: (indices, scenarios, direct results) for the servo
+
+    def run_servo(final):
+        idx = np.concatenate([e[0] for e in queue])
+        sub, dsub = _concat([e[1] for e in queue]), _concat([e[2] for e in queue])
+        take = idx.size if final else idx.size // chunk * chunk
         for lo in range(0, take, chunk):
             sl = np.arange(lo, min(lo + chunk, take))
-            full = full_fn(robot, cam, _put(_pad(_take(sub, sl), chunk), mesh), cfg,
-                           _put(_pad(_take(dsub, sl), chunk), mesh))
-            full = jax.tree_util.tree_map(np.asarray, full)
-            yield idx[sl], jax.tree_util.tree_map(lambda x, n=sl.size: x[:n], full)
+            args = (_pad(_take(sub, sl), chunk), _pad(_take(dsub, sl), chunk))
+            pending.append((idx[sl], pool.submit(pool.next(), lambda call, s, d: call(full_fn, s, d), *args)))
         rest = np.arange(take, idx.size)
-        entries[:] = [(idx[rest], _take(sub, rest), _take(dsub, rest))] if rest.size else []
+        queue[:] = [(idx[rest], _take(sub, rest), _take(dsub, rest))] if rest.size else []
 
-    done = []  # (global indices, full plans) from the servo stage
-    for lo in range(0, B, chunk):
-        n_real = min(chunk, B - lo)
-        sc = _pad(_take(sc_np, np.arange(lo, lo + n_real)), chunk)
-        sc_dev = _put(sc, mesh)
-        direct = direct_fn(robot, cam, sc_dev, cfg)
-        plans = jax.tree_util.tree_map(np.array, direct_plan_fn(robot, cam, sc_dev, cfg, direct))  # writable
-        # Without the servo stage every scenario that needs it reads SERVO_FAILED.
-        need = np.nonzero(plans.status[:n_real] == Status.SERVO_FAILED)[0]
-        if need.size:
-            queue.append((lo + need, _take(sc, need), _take(jax.tree_util.tree_map(np.asarray, direct), need)))
-            if sum(e[0].size for e in queue) >= chunk:
-                done += list(run_servo(queue, final=False))
-        out.append(jax.tree_util.tree_map(lambda x, n=n_real: x[:n], plans))
+    n_dev = len(pool.devs)
+    for lo_round in range(0, B, chunk * n_dev):
+        calls = []  # dispatch a block per device, then wait for them
+        for lo in range(lo_round, min(lo_round + chunk * n_dev, B), chunk):
+            n_real = min(chunk, B - lo)
+            sc = _pad(_take(sc_np, np.arange(lo, lo + n_real)), chunk)
+            calls.append((lo, n_real, sc, pool.submit(pool.next(), _direct_stage, sc)))
+        for lo, n_real, sc, future in calls:
+            direct, plans = future.result()
+            plans = jax.tree_util.tree_map(np.array, plans)  # writable
+            # Without the servo stage every scenario that needs it reads SERVO_FAILED.
+            need = np.nonzero(plans.status[:n_real] == Status.SERVO_FAILED)[0]
+            if need.size:
+                queue.append((lo + need, _take(sc, need), _take(jax.tree_util.tree_map(np.asarray, direct), need)))
+            out.append(jax.tree_util.tree_map(lambda x, n=n_real: x[:n], plans))
+        if sum(e[0].size for e in queue) >= chunk:
+            run_servo(final=False)
     if queue:
-        done += list(run_servo(queue, final=True))
+        run_servo(final=True)
     plans = _concat(out)
-    for idx, full in done:
-        for f, v in zip(Plan._fields, full):
-            getattr(plans, f)[idx] = v
+    for idx, full in pending:
+        for f, v in zip(Plan._fields, full.result()):
+            getattr(plans, f)[idx] = np.asarray(v)[: idx.size]
+    pool.close()
     return plans

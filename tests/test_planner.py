@@ -137,21 +137,18 @@ robot = jv.robots.crs_a465(dtype=jnp.float32)
 cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=jnp.float32)
 cfg = jv.PlanConfig(samples=64, max_frames=0, servo_steps=200)
 sc = jax.tree_util.tree_map(np.asarray, jv.scenarios.random(robot, cam, 12, seed=1))
-one = jv.plan_batch(robot, cam, sc, cfg, chunk=6, devices=jax.devices()[:1])  # blocks of 64
-two = jv.plan_batch(robot, cam, sc, cfg, chunk=6, devices=jax.devices())
+one = jv.plan_batch(robot, cam, sc, cfg, chunk=4, devices=jax.devices()[:1])  # blocks of 64
+two = jv.plan_batch(robot, cam, sc, cfg, chunk=4, devices=jax.devices())
+back = jax.tree_util.tree_map(lambda x: x[::-1], sc)  # other order, other neighbours
+rev = jax.tree_util.tree_map(lambda x: x[::-1], jv.plan_batch(robot, cam, back, cfg, chunk=4, devices=jax.devices()[1:]))
 for f in one._fields:
-    a = getattr(one, f)
-    for b in (getattr(two, f),):
-        if a.dtype.kind in "biu":
-            assert np.array_equal(a, b), f  # every decision identical
-        else:  # values to the last float32 ulps (XLA codegen differs with the loop shapes)
-            fin = np.isfinite(a)
-            assert np.array_equal(fin, np.isfinite(b)) and np.allclose(a[fin], b[fin], rtol=2e-6, atol=2e-3), f
+    for other in (two, rev):  # bitwise, NaN included
+        assert np.array_equal(getattr(one, f), getattr(other, f), equal_nan=getattr(one, f).dtype.kind == "f"), f
 print("statuses", sorted(set(int(s) for s in one.status)))
 """
 
 
-def test_plan_batch_is_independent_of_the_device_count():
+def test_plan_batch_is_bitwise_independent_of_devices_and_order():
     import subprocess
     import sys
 
