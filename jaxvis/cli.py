@@ -71,6 +71,62 @@ def _example(args) -> int:
     return 0
 
 
+def _start_jax(args) -> None:
+    """Devices first (before any JAX computation), then the optional multi-process runtime."""
+    import jax
+
+    import jaxvis as jv
+
+    jv.devices.split_cpu(args.cpu_devices)
+    if args.num_processes > 1 or args.coordinator:
+        if not args.coordinator or args.process_id is None:
+            raise ValueError("multi-process: give --coordinator HOST:PORT, --num-processes N and --process-id I")
+        jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                                   process_id=args.process_id, local_device_ids=None)
+
+
+def _study(args) -> int:
+    from jaxvis import report, study
+
+    _start_jax(args)
+    sweep = None
+    if args.command == "sweep":
+        sweep = study.Sweep(args.param, study.parse_values(args.values))
+    s = study.run(args.out, args.n, args.seed, chunk=args.chunk, config=args.config, resume=args.resume,
+                  progress=not args.no_progress, sweep=sweep)
+    if s is not None:
+        print(study.summary_markdown(s))
+        if sweep is not None:
+            r = report.write(args.out)
+            print(f"\nreport: {r['markdown']}, figure: {r['figure']}")
+    print(f"\nresults: {args.out}/{study.RESULTS}/ (pandas.read_parquet reads the directory)")
+    return 0
+
+
+def _report(args) -> int:
+    from jaxvis import report
+
+    r = report.write(args.dir)
+    print(r["markdown"].read_text())
+    print(f"wrote {r['markdown']} and {r['figure']}")
+    return 0
+
+
+def _add_study_options(p, out_default: str) -> None:
+    p.add_argument("--n", type=int, default=10_000, help="scenarios (default 10,000)")
+    p.add_argument("--seed", type=int, default=0, help="random stream (default 0)")
+    p.add_argument("--out", default=out_default, help=f"study directory (default ./{out_default})")
+    p.add_argument("--chunk", type=int, default=None, help="scenarios per result file (default 10,000)")
+    p.add_argument("--config", default=None, help="TOML file: [robot] [camera] [scenarios] [plan] (jaxvis.studyconfig)")
+    p.add_argument("--resume", action="store_true", help="continue the study in --out (same configuration)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: one per core)")
+    p.add_argument("--coordinator", default=None, help="multi-process: coordinator HOST:PORT (jax.distributed)")
+    p.add_argument("--num-processes", type=int, default=1, help="multi-process: number of processes")
+    p.add_argument("--process-id", type=int, default=None, help="multi-process: this process's index")
+    p.set_defaults(func=_study)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jaxvis", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -82,8 +138,33 @@ def main(argv=None) -> int:
     demo.add_argument("--out", default="jaxvis-demo", help="output directory (default ./jaxvis-demo)")
     demo.add_argument("--json", default=None, help="JSON report file (default OUT/demo.json)")
     demo.set_defaults(func=lambda a: __import__("jaxvis.demo", fromlist=["run"]).run(a.out, a.json))
+    st = sub.add_parser("study", help="a randomized study: Parquet results per chunk, resumable, summary table")
+    _add_study_options(st, "jaxvis-study")
+    sw = sub.add_parser("sweep", help="plan the same scenarios once per value of a setting (border_px, fov_scale, ...)")
+    sw.add_argument("--param", required=True, help="what to sweep: one of " + ", ".join(_sweepable()))
+    sw.add_argument("--values", required=True, help="'a,b,c' or 'start:stop:count' (ends included)")
+    _add_study_options(sw, "jaxvis-sweep")
+    rp = sub.add_parser("report", help="summary (markdown) and figure (PNG) of a study or sweep directory")
+    rp.add_argument("dir", help="study or sweep directory")
+    rp.set_defaults(func=_report)
     args = parser.parse_args(argv)
-    return args.func(args)
+    from jaxvis.study import StudyError
+
+    try:
+        return args.func(args)
+    except (StudyError, ValueError) as e:  # ConfigError is a ValueError: bad input, no traceback
+        print(f"jaxvis {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"jaxvis {args.command}: interrupted; complete result files are kept (rerun with --resume)",
+              file=sys.stderr)
+        return 130
+
+
+def _sweepable():
+    from jaxvis.studyconfig import SWEEPABLE
+
+    return SWEEPABLE
 
 
 if __name__ == "__main__":

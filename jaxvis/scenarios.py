@@ -216,12 +216,16 @@ def _one(robot: Robot, cam: Camera, key, o: dict, dtype):
 
 _JITTED: dict = {}
 
+#: Tasks per generation call: every call has this shape (the last padded), so task ``i`` is
+#: bitwise the same whatever ``n`` and ``start`` (differently shaped programs round differently).
+GEN_BLOCK = 256
+
 
 def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, **options) -> Sample:
     """Tasks ``start .. start+n-1`` of the random stream ``seed``; see the module notes.
 
     Returns ``Sample(scenario, accepted, params)`` with a leading axis ``n`` (jax arrays in
-    the robot's dtype). Unknown or malformed options raise ``ValueError`` naming them.
+    the robot's dtype), generated in blocks of ``GEN_BLOCK`` spread over the local devices. Unknown or malformed options raise ``ValueError`` naming them.
     """
     o = _options(options)
     if not isinstance(n, (int, np.integer)) or n < 0:
@@ -235,8 +239,20 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
             return jax.vmap(lambda i: _one(robot, camera, jax.random.fold_in(base, i), o, dtype))(ids)
 
         fn = _JITTED[key] = jax.jit(batch)
-    ids = jnp.arange(start, start + n, dtype=jnp.uint32)
-    sc, ok, params = fn(robot, camera, jnp.uint32(seed), ids)
+    if not isinstance(start, (int, np.integer)) or start < 0 or start + n > 2**32:
+        raise ValueError(f"scenarios.random: start must be an int in [0, 2**32 - n], got {start!r}")
+    if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
+        raise ValueError(f"scenarios.random: seed must be an int in [0, 2**32), got {seed!r}")
+    # Blocks go round-robin to the local devices (one program, run on each; async calls).
+    devs = jax.local_devices()
+    consts = [jax.device_put((robot, camera, np.uint32(seed)), d) for d in devs]
+    parts = []
+    for b, lo in enumerate(range(start, start + max(n, 1), GEN_BLOCK)):
+        ids = np.arange(lo, lo + GEN_BLOCK, dtype=np.uint64).astype(np.uint32)  # wraps past 2**32 - 1: padding only
+        r, c, sd = consts[b % len(devs)]
+        parts.append(fn(r, c, sd, jax.device_put(ids, devs[b % len(devs)])))
+    parts = [jax.tree_util.tree_map(np.asarray, p) for p in parts]
+    sc, ok, params = jax.tree_util.tree_map(lambda *x: jnp.asarray(np.concatenate(x)[:n]), *parts)
     return Sample(sc, ok, params)
 
 

@@ -1,0 +1,491 @@
+"""Studies on disk: many random tasks planned in chunks, one Parquet file per chunk, resumable.
+
+Layout of a study directory ``DIR``::
+
+    DIR/_manifest.json              what the study is (configuration, its hash), versions,
+                                    devices, processes, which chunks are complete
+    DIR/results/chunk-000000.parquet   one row per scenario (``COLUMNS``)
+    DIR/results/v003-chunk-000000.parquet   (a sweep: value 3 of the swept parameter)
+
+``pandas.read_parquet(DIR / "results")`` (or ``pyarrow.parquet.read_table``) reads the whole
+study: names starting with ``.`` or ``_`` (temporary files, the manifest) are skipped.
+
+Guarantees:
+
+* Results depend only on the configuration, ``n`` and ``seed``: scenarios are generated
+  and planned in calls of fixed shapes (``scenarios.GEN_BLOCK``, ``COMPUTE_BLOCK``) that every
+  device runs with the same program, so the rows are bitwise identical whatever ``chunk``, the
+  device count or the process count (tests/test_study.py checks all three).
+* Every file is written to a temporary name in the same directory and renamed when complete
+  (``os.replace``, atomic), so an interrupted or killed run, or a full disk, leaves complete
+  files only; a rerun with ``resume=True`` skips the chunks whose file exists and redoes
+  the rest, so no row is lost or duplicated. The files are the record; the manifest's list is
+  refreshed after every chunk.
+* Several processes (``jax.distributed``) share a study: process ``p`` of ``P`` takes chunks
+  ``k`` with ``k % P == p`` and writes its own files into the same directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import socket
+from pathlib import Path
+
+import numpy as np
+
+from . import studyconfig
+from .studyconfig import ConfigError
+
+FORMAT = "jaxvis-study/1"
+MANIFEST = "_manifest.json"
+RESULTS = "results"
+#: ``plan_batch`` block used by studies: fixed, so results do not depend on ``chunk``.
+COMPUTE_BLOCK = 256
+
+#: One row per scenario, then the generator's drawn parameters (``scenarios.Sample.params``)
+#: and, in a sweep, ``sweep_index`` and the swept value under its own name. Where no path was
+#: produced (``NO_IK``, ``NOT_VISIBLE_AT_ENDS``, ``INVALID``, ``SERVO_FAILED``) margins, travel
+#: and duration are NaN, ``branch`` -1, ``scheme`` null and ``n_waypoints`` 0.
+COLUMNS = {
+    "scenario_id": "task index in the seeded stream (int64)",
+    "status": "planner status name (DIRECT, WAYPOINTS, ...)",
+    "branch": "IK branch of the goal configuration (-1: none)",
+    "scheme": "interpolation scheme of the plan (null: none)",
+    "n_waypoints": "interior waypoints (0 for a direct move)",
+    "min_margin_px": "least image margin along the plan, px (negative: a violation)",
+    "joint_travel": "joint-space path length of the plan, rad",
+    "duration_s": "duration of the executed motion, s",
+    "servo_steps": "virtual IBVS steps used (0 when the servo stage did not decide)",
+    "servo_converged": "the servo converged (servo-stage plans)",
+    "servo_near_singular": "the servo passed near a singularity (damping active)",
+    "servo_joint_limit": "the servo's own path left the joint limits",
+    "accepted": "the scenario generator found an accepted draw",
+}
+
+
+class StudyError(RuntimeError):
+    """A study directory that cannot be used as asked (the message says why and what to do)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """Vary one traced configuration value over ``values`` on the same scenarios."""
+
+    param: str
+    values: tuple
+
+    def __post_init__(self):
+        if self.param not in studyconfig.SWEEPABLE:
+            raise ConfigError(f"sweep: cannot sweep {self.param!r}; sweepable values: {list(studyconfig.SWEEPABLE)}")
+        vals = tuple(float(v) for v in self.values)
+        if not vals:
+            raise ConfigError("sweep: needs at least one value")
+        if not all(np.isfinite(vals)) and self.param != "blend":
+            raise ConfigError(f"sweep: {self.param} values must be finite, got {list(vals)}")
+        object.__setattr__(self, "values", vals)
+
+
+def parse_values(text: str) -> tuple:
+    """``"0,5,10"`` (a list) or ``"0:40:9"`` (``start:stop:count``, both ends included)."""
+    try:
+        if ":" in text:
+            a, b, c = text.split(":")
+            count = int(c)
+            if count < 1:
+                raise ValueError
+            return tuple(float(x) for x in np.linspace(float(a), float(b), count))
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"sweep: --values must be 'a,b,c' or 'start:stop:count', got {text!r}") from None
+
+
+def _versions() -> dict:
+    import jax
+    import jaxlib
+    import pyarrow
+
+    from . import __version__
+
+    return {"jaxvis": __version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__, "numpy": np.__version__,
+            "pyarrow": pyarrow.__version__, "python": platform.python_version()}
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _write_atomic(path: Path, write) -> None:
+    """``write(tmp_path)`` then rename onto ``path``; on any failure the temporary file goes."""
+    tmp = path.with_name(f".{path.name}.{socket.gethostname()}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_json(path: Path, obj) -> None:
+    def write(tmp):
+        with open(tmp, "w") as f:
+            json.dump(obj, f, indent=1, sort_keys=True)
+            f.flush()
+            os.fsync(f.fileno())
+
+    _write_atomic(path, write)
+
+
+def unit_name(chunk_index: int, value_index: int | None) -> str:
+    stem = f"chunk-{chunk_index:06d}.parquet"
+    return stem if value_index is None else f"v{value_index:03d}-{stem}"
+
+
+def _identity(n: int, seed: int, resolved: dict, sweep: Sweep | None) -> dict:
+    return {
+        "format": FORMAT, "kind": "sweep" if sweep else "study", "n": int(n), "seed": int(seed), "config": resolved,
+        "sweep": None if sweep is None else {"param": sweep.param, "values": list(sweep.values)},
+    }
+
+
+def _differences(a, b, prefix="") -> list:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _differences(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b or (a != a and b != b) else [f"{prefix[:-1]}: {a!r} -> {b!r}"]
+
+
+def read_manifest(out) -> dict:
+    path = Path(out) / MANIFEST
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise StudyError(f"{out}: no study here (no {MANIFEST})") from None
+
+
+def completed(out) -> list:
+    """Names of the complete result files."""
+    d = Path(out) / RESULTS
+    return sorted(p.name for p in d.glob("*.parquet") if not p.name.startswith((".", "_"))) if d.exists() else []
+
+
+def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, process_index: int) -> int:
+    """Create or check the study directory; returns the chunk size to use."""
+    mpath = out / MANIFEST
+    if mpath.exists():
+        m = json.loads(mpath.read_text())
+        old = {k: m.get(k) for k in ident}
+        if m.get("config_hash") != digest:
+            diffs = _differences(old, ident)
+            raise StudyError(
+                f"{out} holds a different study (config hash {str(m.get('config_hash'))[:12]}, this one {digest[:12]}); "
+                f"it differs in: {'; '.join(diffs[:6]) or 'format'}. Choose another --out (or remove that directory)."
+            )
+        if not resume and process_index == 0 and (m.get("completed") or completed(out)):
+            raise StudyError(
+                f"{out} already holds this study ({len(completed(out))} of {m['units']} files done); "
+                "pass --resume to continue it, or choose another --out"
+            )
+        if chunk is not None and int(chunk) != m["chunk"]:
+            raise StudyError(f"--resume: {out} was started with --chunk {m['chunk']}; resume with the same chunk (or omit it)")
+        return int(m["chunk"])
+    if resume:
+        raise StudyError(f"--resume: {out} holds no study (no {MANIFEST}); start it without --resume")
+    if completed(out):
+        raise StudyError(f"{out}/{RESULTS} holds result files but no {MANIFEST}; choose another --out")
+    return 10_000 if chunk is None else int(chunk)
+
+
+class _Rows:
+    """A chunk's plans and scenario parameters as a pyarrow table (``COLUMNS`` + parameters)."""
+
+    @staticmethod
+    def table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None):
+        import pyarrow as pa
+
+        from .planner import Status
+
+        status = np.asarray(plans.status)
+        names = np.array([s.name for s in Status], dtype=object)[status]
+        no_path = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+        schemes = np.array(list(cfg.schemes) + [None], dtype=object)
+        scheme_idx = np.where(no_path | (np.asarray(plans.scheme) < 0), len(cfg.schemes), np.asarray(plans.scheme))
+
+        def f32(x):
+            return np.where(no_path, np.nan, np.asarray(x, np.float64)).astype(np.float32)
+
+        cols = {
+            "scenario_id": pa.array(np.asarray(ids, np.int64)),
+            "status": pa.array(names.tolist(), pa.string()),
+            "branch": pa.array(np.where(no_path, -1, np.asarray(plans.branch)).astype(np.int8)),
+            "scheme": pa.array(schemes[scheme_idx].tolist(), pa.string()),
+            "n_waypoints": pa.array(np.where(no_path, 0, np.asarray(plans.n_waypoints)).astype(np.int16)),
+            "min_margin_px": pa.array(f32(plans.min_margin)),
+            "joint_travel": pa.array(f32(plans.joint_travel)),
+            "duration_s": pa.array(f32(plans.duration_s)),
+            "servo_steps": pa.array(np.asarray(plans.servo_steps, np.int32)),
+            "servo_converged": pa.array(np.asarray(plans.servo_converged, bool)),
+            "servo_near_singular": pa.array(np.asarray(plans.servo_near_singular, bool)),
+            "servo_joint_limit": pa.array(np.asarray(plans.servo_joint_limit, bool)),
+            "accepted": pa.array(np.asarray(sample.accepted, bool)),
+        }
+        for k, v in sample.params.items():
+            v = np.asarray(v)
+            cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
+        if sweep is not None:
+            cols["sweep_index"] = pa.array(np.full(len(ids), value_index, np.int16))
+            cols[sweep.param] = pa.array(np.full(len(ids), sweep.values[value_index], np.float64))
+        return pa.table(cols)
+
+
+def _variant(models: studyconfig.Models, resolved: dict, sweep: Sweep | None, j: int | None):
+    """Camera and PlanConfig for sweep value ``j`` (traced leaves only: no recompilation)."""
+    cam, cfg = models.camera, models.plan
+    if sweep is None:
+        return cam, cfg
+    v = sweep.values[j]
+    if sweep.param in ("fov_scale", "focal_mm"):
+        return studyconfig.camera(resolved, **{sweep.param: v}), cfg
+    return cam, dataclasses.replace(cfg, **{sweep.param: v})
+
+
+def _process() -> tuple[int, int]:
+    import jax
+
+    return jax.process_index(), jax.process_count()
+
+
+def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resume: bool = False,
+        progress: bool = True, sweep: Sweep | None = None, log=print) -> dict | None:
+    """Run (or resume) a study of ``n`` random tasks from ``seed`` into directory ``out``.
+
+    ``config``: a resolved dict, a dict of overrides, a TOML path, or None (defaults; see
+    ``jaxvis.studyconfig``). ``chunk``: scenarios per result file (default 10,000; a resumed
+    study keeps its own). ``sweep``: plan the same tasks once per value of a traced setting.
+    Returns the summary (``summarize``) when every chunk is complete, else None (other
+    processes still working). Raises ``ConfigError`` / ``StudyError`` before any computation.
+    """
+    from . import scenarios
+    from .planner import plan_batch
+    from .problem import validate
+
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ConfigError(f"study: n must be an int >= 1, got {n!r}")
+    if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
+        raise ConfigError(f"study: seed must be an int in [0, 2**32), got {seed!r}")
+    if chunk is not None and (not isinstance(chunk, (int, np.integer)) or chunk < 1):
+        raise ConfigError(f"study: chunk must be an int >= 1, got {chunk!r}")
+    if isinstance(config, (str, os.PathLike)):
+        resolved = studyconfig.load(config)
+    else:
+        resolved = studyconfig.resolve(config)
+    models = studyconfig.build(resolved)
+    ident = _identity(n, seed, resolved, sweep)
+    digest = studyconfig.digest(ident)
+    out = Path(out)
+    p, P = _process()
+    if p == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        chunk = _prepare_dir(out, ident, digest, chunk, resume, p)
+    else:
+        chunk = _wait_for_manifest(out, digest, chunk)
+    n_chunks = -(-n // chunk)
+    values = [None] if sweep is None else list(range(len(sweep.values)))
+    units = n_chunks * len(values)
+    (out / RESULTS).mkdir(parents=True, exist_ok=True)
+    import jax
+
+    manifest = {
+        **ident, "config_hash": digest, "chunk": chunk, "chunks": n_chunks, "units": units,
+        "columns": COLUMNS, "versions": _versions(),
+        "devices": {"platform": jax.devices()[0].platform, "local_devices": jax.local_device_count(),
+                    "processes": P},
+        "created": _now(),
+    }
+    mpath = out / MANIFEST
+    if mpath.exists():
+        manifest["created"] = json.loads(mpath.read_text()).get("created", manifest["created"])
+
+    def refresh():
+        done = completed(out)
+        _write_json(mpath, {**manifest, "completed": done, "complete": len(done) == units, "updated": _now()})
+
+    if p == 0:
+        refresh()
+    mine = [k for k in range(n_chunks) if k % P == p]
+    # Validate every variant once before any long computation (host edge, names the field).
+    first = scenarios.sample(models.robot, models.camera, 1, seed, 0, **models.scenario_options)
+    for j in values:
+        cam_j, cfg_j = _variant(models, resolved, sweep, j)
+        validate(models.robot, cam_j, first.scenario, cfg_j)
+    done = set(completed(out))
+    rows_of = {k: min(n, (k + 1) * chunk) - k * chunk for k in mine}
+    todo_rows = sum(rows_of[k] for k in mine) * len(values)
+    done_rows = sum(rows_of[k] for k in mine for j in values if unit_name(k, j) in done)
+    bar = _bar(todo_rows, done_rows, progress, f"{'sweep' if sweep else 'study'}" + (f" [{p}/{P}]" if P > 1 else ""))
+    try:
+        for k in mine:
+            todo = [j for j in values if unit_name(k, j) not in done]
+            if not todo:
+                continue
+            lo, hi = k * chunk, min(n, (k + 1) * chunk)
+            smp = scenarios.sample(models.robot, models.camera, hi - lo, seed, lo, **models.scenario_options)
+            smp = type(smp)(*jax.tree_util.tree_map(np.asarray, tuple(smp)))
+            for j in todo:
+                cam_j, cfg_j = _variant(models, resolved, sweep, j)
+                plans = plan_batch(models.robot, cam_j, smp.scenario, cfg_j, chunk=COMPUTE_BLOCK)
+                table = _Rows.table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j)
+                _write_parquet(out / RESULTS / unit_name(k, j), table)
+                refresh()
+                bar.update(hi - lo)
+    finally:
+        bar.close()
+    refresh()
+    if len(completed(out)) < units:
+        log(f"{out}: {len(completed(out))} of {units} result files complete (other processes still running); "
+            f"`jaxvis report {out}` once they finish")
+        return None
+    return summarize(out)
+
+
+def _wait_for_manifest(out: Path, digest: str, chunk, timeout_s: float = 300.0) -> int:
+    """Processes other than 0 wait for process 0 to create (or check) the manifest."""
+    import time
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        try:
+            m = json.loads((out / MANIFEST).read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            time.sleep(0.2)
+            continue
+        if m.get("config_hash") != digest:
+            raise StudyError(f"{out} holds a different study (config hash {str(m.get('config_hash'))[:12]})")
+        return int(m["chunk"])
+    raise StudyError(f"{out}: process 0 did not create {MANIFEST} within {timeout_s:.0f} s")
+
+
+def _write_parquet(path: Path, table) -> None:
+    import pyarrow.parquet as pq
+
+    def write(tmp):
+        pq.write_table(table, tmp, compression="zstd")
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+
+    try:
+        _write_atomic(path, write)
+    except OSError as e:
+        raise StudyError(f"writing {path.name} failed ({e}); the complete files are kept: rerun with --resume") from e
+
+
+def _bar(total: int, initial: int, enabled: bool, desc: str):
+    if not enabled:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, unit="scen", unit_scale=True, smoothing=0.1,
+                dynamic_ncols=True)
+
+
+class _NoBar:
+    def update(self, n):
+        pass
+
+    def close(self):
+        pass
+
+
+def sweep(out, param: str, values, n: int, seed: int = 0, **kwargs) -> dict | None:
+    """``run`` with ``Sweep(param, values)``: the same tasks planned once per value."""
+    return run(out, n, seed, sweep=Sweep(param, tuple(values)), **kwargs)
+
+
+# --------------------------------------------------------------------------- reading back
+
+
+def read(out, columns=None):
+    """The whole study as a pyarrow Table (``.to_pandas()`` for a DataFrame), rows by id."""
+    import pyarrow.parquet as pq
+
+    files = [Path(out) / RESULTS / f for f in completed(out)]
+    if not files:
+        raise StudyError(f"{out}: no result files yet")
+    t = pq.read_table(files[0].parent, columns=columns)
+    keys = [("sweep_index", "ascending")] if "sweep_index" in t.column_names else []
+    return t.sort_by(keys + [("scenario_id", "ascending")]) if "scenario_id" in t.column_names else t
+
+
+SUCCESS = ("DIRECT", "WAYPOINTS")
+
+
+def _stats(status: np.ndarray, n_wp: np.ndarray, margin: np.ndarray) -> dict:
+    from .planner import Status
+
+    n = int(status.size)
+    counts = {s.name: int(np.sum(status == s.name)) for s in Status}
+    ok = np.isin(status, SUCCESS)
+    wp = status == "WAYPOINTS"
+    hist = {int(k): int(np.sum(n_wp[wp] == k)) for k in np.unique(n_wp[wp])}
+    m = margin[ok & np.isfinite(margin)]
+    q = (lambda a: float(np.percentile(m, a))) if m.size else (lambda a: float("nan"))
+    return {
+        "n": n, "status_counts": counts, "status_rates": {k: v / n for k, v in counts.items()},
+        "success_rate": float(ok.mean()), "direct_rate": float((status == "DIRECT").mean()),
+        "waypoint_histogram": hist, "mean_waypoints": float(n_wp[wp].mean()) if wp.any() else float("nan"),
+        "margin_px": {"min": float(m.min()) if m.size else float("nan"), "p5": q(5), "median": q(50), "mean":
+                      float(m.mean()) if m.size else float("nan"), "max": float(m.max()) if m.size else float("nan")},
+    }
+
+
+def summarize(out) -> dict:
+    """Status counts and rates, waypoint-count histogram, margin statistics (successful
+    plans); for a sweep, one such block per value. Raises ``StudyError`` if incomplete."""
+    m = read_manifest(out)
+    if len(completed(out)) < m["units"]:
+        raise StudyError(f"{out}: {len(completed(out))} of {m['units']} result files complete; run with --resume to finish")
+    cols = ["status", "n_waypoints", "min_margin_px"] + (["sweep_index"] if m["sweep"] else [])
+    t = read(out, cols)
+    status = np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str)
+    n_wp = t["n_waypoints"].to_numpy()
+    margin = t["min_margin_px"].to_numpy()
+    if not m["sweep"]:
+        return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin)}
+    idx = t["sweep_index"].to_numpy()
+    per = [dict(value=v, **_stats(status[idx == j], n_wp[idx == j], margin[idx == j]))
+           for j, v in enumerate(m["sweep"]["values"])]
+    return {"kind": "sweep", "n": m["n"], "seed": m["seed"], "param": m["sweep"]["param"], "values": per}
+
+
+def summary_markdown(s: dict) -> str:
+    """The summary as markdown tables."""
+    from .planner import Status
+
+    def pct(x):
+        return f"{100 * x:.1f} %"
+
+    if s["kind"] == "study":
+        lines = [f"{s['n']:,} scenarios (seed {s['seed']}): {pct(s['success_rate'])} planned, "
+                 f"{pct(s['direct_rate'])} by a direct move", "", "| status | count | rate |", "| --- | ---: | ---: |"]
+        lines += [f"| {k} | {v:,} | {pct(s['status_rates'][k])} |" for k, v in s["status_counts"].items() if v]
+        lines += ["", "| waypoints | plans |", "| ---: | ---: |"]
+        lines += [f"| {k} | {v:,} |" for k, v in s["waypoint_histogram"].items()]
+        mm = s["margin_px"]
+        lines += ["", "minimum image margin of the successful plans (px): "
+                  f"min {mm['min']:.1f}, 5th percentile {mm['p5']:.1f}, median {mm['median']:.1f}, "
+                  f"mean {mm['mean']:.1f}, max {mm['max']:.1f}"]
+        return "\n".join(lines)
+    head = "| " + s["param"] + " | planned | direct | " + " | ".join(
+        st.name for st in Status if st.name not in SUCCESS) + " | mean waypoints | margin p5 (px) | margin median (px) |"
+    lines = [f"Sweep of {s['param']} over {len(s['values'])} values, {s['n']:,} scenarios each (seed {s['seed']})",
+             "", head, "|" + " ---: |" * (head.count("|") - 1)]
+    for v in s["values"]:
+        fails = " | ".join(f"{v['status_counts'][st.name]:,}" for st in Status if st.name not in SUCCESS)
+        lines.append(f"| {v['value']:g} | {pct(v['success_rate'])} | {pct(v['direct_rate'])} | {fails} | "
+                     f"{v['mean_waypoints']:.2f} | {v['margin_px']['p5']:.1f} | {v['margin_px']['median']:.1f} |")
+    return "\n".join(lines)
