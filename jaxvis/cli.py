@@ -86,13 +86,15 @@ def _start_jax(args) -> None:
 
 
 def _study(args) -> int:
-    from jaxvis import report, study
+    from jaxvis import report, study, studyconfig
 
-    _start_jax(args)
+    # Bad input first (exit 2, no traceback), before JAX starts.
+    config = studyconfig.load(args.config) if args.config else studyconfig.resolve(None)
     sweep = None
     if args.command == "sweep":
         sweep = study.Sweep(args.param, study.parse_values(args.values))
-    s = study.run(args.out, args.n, args.seed, chunk=args.chunk, config=args.config, resume=args.resume,
+    _start_jax(args)
+    s = study.run(args.out, args.n, args.seed, chunk=args.chunk, config=config, resume=args.resume,
                   progress=not args.no_progress, sweep=sweep)
     if s is not None:
         print(study.summary_markdown(s))
@@ -109,6 +111,37 @@ def _report(args) -> int:
     r = report.write(args.dir)
     print(r["markdown"].read_text())
     print(f"wrote {r['markdown']} and {r['figure']}")
+    return 0
+
+
+def _sensitivity(args) -> int:
+    import jax
+
+    import jaxvis as jv
+    from jaxvis import sensitivity, studyconfig
+    from jaxvis.study import read_manifest
+
+    sig = sensitivity.Sigmas(**{f: getattr(args, f) for f in sensitivity.Sigmas.__dataclass_fields__})
+    if args.study:
+        m = read_manifest(args.study)
+        if args.id is None or not 0 <= args.id < m["n"]:
+            raise ValueError(f"--id: give a scenario id in [0, {m['n']}) of the study in {args.study}")
+        models = studyconfig.build(m["config"])
+        robot, cam, cfg = models.robot, models.camera, models.plan
+        sc = jv.scenarios.random(robot, cam, 1, m["seed"], args.id, **models.scenario_options)
+        sc = jax.tree_util.tree_map(lambda x: x[0], sc)
+        what = f"scenario {args.id} of the study in {args.study}"
+    else:
+        robot, cam, sc, cfg = jv.scenarios.paper(reduced_fov=args.reduced_fov)
+        what = "the paper's scenario" + (" with the reduced field of view" if args.reduced_fov else "")
+    plan = jax.jit(jv.plan)(robot, cam, sc, cfg)
+    status = jv.Status(int(plan.status))
+    if status not in (jv.Status.DIRECT, jv.Status.WAYPOINTS, jv.Status.WAYPOINTS_EXHAUSTED):
+        raise ValueError(f"{what}: the planner found no path ({status.name}); nothing to analyze")
+    print(f"{what}: {status.name} plan, {int(plan.n_waypoints)} waypoint(s), planned margin "
+          f"{float(plan.min_margin):.1f} px (border {float(cfg.border_px):g} px)")
+    r = sensitivity.analyze(robot, cam, sc, plan, cfg, sig, n=args.samples, seed=args.seed, border_px=args.border_px)
+    print(sensitivity.report_markdown(r))
     return 0
 
 
@@ -144,6 +177,20 @@ def main(argv=None) -> int:
     sw.add_argument("--param", required=True, help="what to sweep: one of " + ", ".join(_sweepable()))
     sw.add_argument("--values", required=True, help="'a,b,c' or 'start:stop:count' (ends included)")
     _add_study_options(sw, "jaxvis-sweep")
+    se = sub.add_parser("sensitivity", help="probability that a plan loses the target under model error, and "
+                        "which error matters most (Monte Carlo and jax.grad)")
+    se.add_argument("--reduced-fov", action="store_true", help="the paper's scenario with the narrower lens (a waypoint plan)")
+    se.add_argument("--study", default=None, help="take the scenario from this study directory (with --id)")
+    se.add_argument("--id", type=int, default=None, help="scenario id in --study")
+    se.add_argument("--samples", type=int, default=10_000, help="Monte Carlo draws (default 10,000)")
+    se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--border-px", type=float, default=0.0, help="margin counted from here (default 0: the image edge)")
+    from jaxvis.sensitivity import Sigmas
+
+    for f, d in Sigmas.__dataclass_fields__.items():
+        se.add_argument("--" + f.replace("_", "-"), dest=f, type=float, default=d.default,
+                        help=f"standard deviation (default {d.default:g})")
+    se.set_defaults(func=_sensitivity)
     rp = sub.add_parser("report", help="summary (markdown) and figure (PNG) of a study or sweep directory")
     rp.add_argument("dir", help="study or sweep directory")
     rp.set_defaults(func=_report)

@@ -318,6 +318,7 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
     if p == 0:
         refresh()
     mine = [k for k in range(n_chunks) if k % P == p]
+    _remove_stale(out, set(mine))
     # Validate every variant once before any long computation (host edge, names the field).
     first = scenarios.sample(models.robot, models.camera, 1, seed, 0, **models.scenario_options)
     for j in values:
@@ -351,6 +352,17 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
             f"`jaxvis report {out}` once they finish")
         return None
     return summarize(out)
+
+
+def _remove_stale(out: Path, mine: set) -> None:
+    """Temporary files of this process's chunks left by a killed run (nobody else writes them)."""
+    for tmp in (out / RESULTS).glob(".*.tmp"):
+        try:
+            k = int(tmp.name.split("chunk-", 1)[1][:6])
+        except (IndexError, ValueError):
+            continue
+        if k in mine:
+            tmp.unlink(missing_ok=True)
 
 
 def _wait_for_manifest(out: Path, digest: str, chunk, timeout_s: float = 300.0) -> int:

@@ -134,8 +134,25 @@ def resolve(user: dict | None) -> dict:
         v = out["camera"][k]
         if not v > 0 or (k == "fov_scale" and not v < 180 / _half_fov_deg(out)):
             raise ConfigError(f"config: camera.{k} must be > 0 (and keep the field of view below 180 deg), got {v!r}")
-    build(out)  # let the models' own validation speak, naming the section
+    _check_models(out)
     return out
+
+
+def _check_models(resolved: dict) -> None:
+    """The plan and scenario settings' own validation, naming the table (pure Python: no JAX
+    computation, so the command line can still choose the devices afterwards)."""
+    from .scenarios import _options
+
+    plan_kw = dict(resolved["plan"])
+    plan_kw["schemes"] = tuple(plan_kw["schemes"])
+    try:
+        PlanConfig(**plan_kw)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"config: [plan] {e}") from None
+    try:
+        _options({k: (tuple(v) if isinstance(v, list) else v) for k, v in resolved["scenarios"].items()})
+    except ValueError as e:
+        raise ConfigError(f"config: [scenarios] {e}") from None
 
 
 def _half_fov_deg(resolved: dict) -> float:
@@ -187,19 +204,9 @@ def build(resolved: dict) -> Models:
     dt = jnp.dtype(resolved["dtype"])
     robot = getattr(robots, resolved["robot"]["model"])(dtype=dt)
     cam = camera(resolved)
-    plan_kw = dict(resolved["plan"])
-    plan_kw["schemes"] = tuple(plan_kw["schemes"])
-    try:
-        plan = PlanConfig(**plan_kw)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"config: [plan] {e}") from None
+    _check_models(resolved)
+    plan = PlanConfig(**{**resolved["plan"], "schemes": tuple(resolved["plan"]["schemes"])})
     opts = {k: (tuple(v) if isinstance(v, list) else v) for k, v in resolved["scenarios"].items()}
-    from .scenarios import _options
-
-    try:
-        _options(opts)
-    except ValueError as e:
-        raise ConfigError(f"config: [scenarios] {e}") from None
     return Models(robot, cam, opts, plan, resolved["dtype"])
 
 
