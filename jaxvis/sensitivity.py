@@ -115,7 +115,7 @@ def executed_joints(robot: Robot, plan: Plan, cfg: PlanConfig) -> np.ndarray:
             qs, _ = interp.cartesian_path(robot, q0, q1, s)
         else:
             seg = _segment(robot, scheme, q0, q1, cfg)
-            qs = jax.vmap(lambda si: q0 + _progress(seg, si) * (q1 - q0))(s)
+            qs = q0 + jax.vmap(lambda si, seg=seg: _progress(seg, si))(s) * (q1 - q0)
         out.append(np.asarray(qs))
     return np.concatenate(out)
 
