@@ -282,6 +282,10 @@ class _Pool:
         from concurrent.futures import ThreadPoolExecutor
 
         self.devs, self.turn = devs, 0
+        # Traced settings in the robot's dtype: a Python float would otherwise become a strong
+        # float64 array under jax_enable_x64 and promote a float32 plan to float64 in places.
+        dt = jnp.asarray(robot.d).dtype
+        cfg = jax.tree_util.tree_map(lambda x: np.asarray(x, dt), cfg)
         self.consts = [jax.device_put((robot, cam, cfg), d) for d in devs]
         self.threads = [ThreadPoolExecutor(1, thread_name_prefix=f"jaxvis-{d}") for d in devs]
 
