@@ -12,6 +12,19 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+# One persistent compilation cache for the session, shared with the tests' subprocesses (which
+# set JAX_ENABLE_X64 too, so their programs are the same): each large planner program is then
+# compiled once, not once per process.
+import tempfile  # noqa: E402
+
+COMPILE_CACHE = os.environ.setdefault("JAXVIS_TEST_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxvis-jit-"))
+jax.config.update("jax_compilation_cache_dir", COMPILE_CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+SUBPROCESS_ENV = dict(os.environ, JAX_ENABLE_X64="1", JAX_COMPILATION_CACHE_DIR=COMPILE_CACHE,
+                      JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+SUBPROCESS_ENV.pop("XLA_FLAGS", None)
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402

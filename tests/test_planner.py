@@ -11,7 +11,7 @@ import pytest
 
 import jaxvis as jv
 from jaxvis.direct import evaluate_path
-from jaxvis.planner import Status, plan, plan_batch
+from jaxvis.planner import Plan, Status, plan, plan_batch
 from jaxvis.visibility import prepare_view
 
 P_OBJ = np.array([0.45, 0.0, 0.0])
@@ -107,13 +107,13 @@ def test_failure_statuses(jplan):
 
 
 def test_plan_batch_equals_a_loop_of_plan_and_validates(jplan):
-    # two chunks of 3, each with a scenario for the servo stage (queued across chunks)
+    # direct and servo-stage cases in one batch (queueing across blocks: tests/test_study.py)
     cases = [WAYPOINT_CASE, DIRECT_CASE, ([-0.131, -0.297, 0.289], -0.394), ([0.0, 0.0, 0.3], 0.2), WAYPOINT_CASE]
     setups = [_setup(*c) for c in cases]
     robot, cam = setups[0][0], setups[0][1]
     scs = [s[2] for s in setups]
     batch = jax.tree_util.tree_map(lambda *x: np.stack(x), *scs)
-    plans = plan_batch(robot, cam, batch, CFG, chunk=3)  # two chunks, the second padded
+    plans = plan_batch(robot, cam, batch, CFG, chunk=256)  # one padded block, as studies use (COMPUTE_BLOCK)
     assert isinstance(plans.status, np.ndarray) and plans.status.shape == (5,)
     for i, sc in enumerate(scs):
         one = jplan(robot, cam, sc, CFG)
@@ -122,37 +122,13 @@ def test_plan_batch_equals_a_loop_of_plan_and_validates(jplan):
         np.testing.assert_allclose(plans.waypoints[i], np.asarray(one.waypoints), atol=1e-8)
         np.testing.assert_allclose(plans.min_margin[i], float(one.min_margin), atol=1e-6)
     assert {int(s) for s in plans.status} >= {Status.DIRECT, Status.WAYPOINTS}
+    # Bitwise the same in another order and grouping (every call has one shape; devices and
+    # processes: tests/test_study.py).
+    back = plan_batch(robot, cam, jax.tree_util.tree_map(lambda x: x[::-1], batch), CFG, chunk=256)
+    for f in Plan._fields:
+        a, b = getattr(plans, f), getattr(back, f)[::-1]
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f
     bad = jax.tree_util.tree_map(np.copy, batch)
     bad.T_ee_cam[2, 0, 0] = 3.0
     with pytest.raises(ValueError, match=r"scenario.T_ee_cam\[2\]"):
         plan_batch(robot, cam, bad, CFG)
-
-
-_TWO_DEVICES = r"""
-import jax, numpy as np, dataclasses
-jax.config.update("jax_num_cpu_devices", 2)
-import jax.numpy as jnp
-import jaxvis as jv
-robot = jv.robots.crs_a465(dtype=jnp.float32)
-cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=jnp.float32)
-cfg = jv.PlanConfig(samples=64, max_frames=0, servo_steps=200)
-sc = jax.tree_util.tree_map(np.asarray, jv.scenarios.random(robot, cam, 12, seed=1))
-one = jv.plan_batch(robot, cam, sc, cfg, chunk=4, devices=jax.devices()[:1])  # blocks of 64
-two = jv.plan_batch(robot, cam, sc, cfg, chunk=4, devices=jax.devices())
-back = jax.tree_util.tree_map(lambda x: x[::-1], sc)  # other order, other neighbours
-rev = jax.tree_util.tree_map(lambda x: x[::-1], jv.plan_batch(robot, cam, back, cfg, chunk=4, devices=jax.devices()[1:]))
-for f in one._fields:
-    for other in (two, rev):  # bitwise, NaN included
-        assert np.array_equal(getattr(one, f), getattr(other, f), equal_nan=getattr(one, f).dtype.kind == "f"), f
-print("statuses", sorted(set(int(s) for s in one.status)))
-"""
-
-
-def test_plan_batch_is_bitwise_independent_of_devices_and_order():
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-3000:]
-    statuses = eval(out.stdout.strip().split("statuses", 1)[1])
-    assert len(statuses) >= 2  # a mix (direct and servo-stage plans), not one trivial outcome

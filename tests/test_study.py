@@ -19,9 +19,12 @@ from jaxvis import report, study, studyconfig
 from jaxvis.cli import main
 from jaxvis.study import StudyError
 
-# Small shapes keep compilation short; servo_steps 300 still converges on many servo cases.
-SMALL = {"plan": {"samples": 32, "max_frames": 0, "servo_steps": 300, "max_depth": 2}}
-SMALL_TOML = "[plan]\nsamples = 32\nmax_frames = 0\nservo_steps = 300\nmax_depth = 2\n"
+# Small shapes keep compilation short. float64 and these plan settings are those of
+# tests/test_planner.py's CFG: the planner programs compiled there (kept in the session's
+# compilation cache) serve this module and its subprocesses too.
+SMALL = {"dtype": "float64", "plan": {"samples": 64, "max_frames": 0, "servo_steps": 300}}
+SMALL_TOML = 'dtype = "float64"\n[plan]\nsamples = 64\nmax_frames = 0\nservo_steps = 300\n'
+
 N, SEED = 1000, 5
 
 
@@ -41,13 +44,11 @@ def reference(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def jax_cache(tmp_path_factory):
-    """A persistent compilation cache shared by the subprocesses (each would compile again)."""
-    d = tmp_path_factory.mktemp("jax-cache")
-    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(d), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
-               JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
-    env.pop("XLA_FLAGS", None)
-    return env
+def jax_cache():
+    """Subprocess environment: the session's compilation cache and x64 as in this process."""
+    from conftest import SUBPROCESS_ENV
+
+    return SUBPROCESS_ENV
 
 
 def _cli(*args):
