@@ -252,7 +252,8 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
         r, c, sd = consts[b % len(devs)]
         parts.append(fn(r, c, sd, jax.device_put(ids, devs[b % len(devs)])))
     parts = [jax.tree_util.tree_map(np.asarray, p) for p in parts]
-    sc, ok, params = jax.tree_util.tree_map(lambda *x: jnp.asarray(np.concatenate(x)[:n]), *parts)
+    # device_put, not jnp.asarray: that compiles a small conversion for every new n
+    sc, ok, params = jax.tree_util.tree_map(lambda *x: jax.device_put(np.concatenate(x)[:n]), *parts)
     return Sample(sc, ok, params)
 
 
