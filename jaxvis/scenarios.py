@@ -221,11 +221,12 @@ _JITTED: dict = {}
 GEN_BLOCK = 256
 
 
-def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, **options) -> Sample:
+def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, devices=None, **options) -> Sample:
     """Tasks ``start .. start+n-1`` of the random stream ``seed``; see the module notes.
 
     Returns ``Sample(scenario, accepted, params)`` with a leading axis ``n`` (jax arrays in
-    the robot's dtype), generated in blocks of ``GEN_BLOCK`` spread over the local devices. Unknown or malformed options raise ``ValueError`` naming them.
+    the robot's dtype), generated in blocks of ``GEN_BLOCK`` spread over ``devices`` (default:
+    all local devices). Unknown or malformed options raise ``ValueError`` naming them.
     """
     o = _options(options)
     if not isinstance(n, (int, np.integer)) or n < 0:
@@ -244,7 +245,9 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
     if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
         raise ValueError(f"scenarios.random: seed must be an int in [0, 2**32), got {seed!r}")
     # Blocks go round-robin to the local devices (one program, run on each; async calls).
-    devs = jax.local_devices()
+    devs = list(jax.local_devices() if devices is None else devices)
+    if not devs:
+        raise ValueError("scenarios.random: devices is empty")
     consts = [jax.device_put((robot, camera, np.uint32(seed)), d) for d in devs]
     parts = []
     for b, lo in enumerate(range(start, start + max(n, 1), GEN_BLOCK)):
@@ -257,13 +260,14 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
     return Sample(sc, ok, params)
 
 
-def random(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, **options) -> Scenario:
+def random(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, devices=None,
+           **options) -> Scenario:
     """``n`` random tasks (a ``Scenario`` with a leading axis ``n``), deterministic from ``seed``.
 
     Options and distributions: see the module notes (``DEFAULTS``). ``start`` picks the first
     task index, so ``random(..., n=10, start=10)`` continues ``random(..., n=10)``.
     """
-    return sample(robot, camera, n, seed, start, **options).scenario
+    return sample(robot, camera, n, seed, start, devices, **options).scenario
 
 
 # --------------------------------------------------------------------------- the paper's setup

@@ -261,12 +261,13 @@ def _process() -> tuple[int, int]:
 
 
 def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resume: bool = False,
-        progress: bool = True, sweep: Sweep | None = None, log=print) -> dict | None:
+        progress: bool = True, sweep: Sweep | None = None, devices=None, log=print) -> dict | None:
     """Run (or resume) a study of ``n`` random tasks from ``seed`` into directory ``out``.
 
     ``config``: a resolved dict, a dict of overrides, a TOML path, or None (defaults; see
     ``jaxvis.studyconfig``). ``chunk``: scenarios per result file (default 10,000; a resumed
     study keeps its own). ``sweep``: plan the same tasks once per value of a traced setting.
+    ``devices``: the local devices to use (default: all; results do not depend on it).
     Returns the summary (``summarize``) when every chunk is complete, else None (other
     processes still working). Raises ``ConfigError`` / ``StudyError`` before any computation.
     """
@@ -303,7 +304,8 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
     manifest = {
         **ident, "config_hash": digest, "chunk": chunk, "chunks": n_chunks, "units": units,
         "columns": COLUMNS, "versions": _versions(),
-        "devices": {"platform": jax.devices()[0].platform, "local_devices": jax.local_device_count(),
+        "devices": {"platform": jax.devices()[0].platform,
+                    "local_devices": jax.local_device_count() if devices is None else len(list(devices)),
                     "processes": P},
         "created": _now(),
     }
@@ -335,11 +337,11 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
             if not todo:
                 continue
             lo, hi = k * chunk, min(n, (k + 1) * chunk)
-            smp = scenarios.sample(models.robot, models.camera, hi - lo, seed, lo, **models.scenario_options)
+            smp = scenarios.sample(models.robot, models.camera, hi - lo, seed, lo, devices, **models.scenario_options)
             smp = type(smp)(*jax.tree_util.tree_map(np.asarray, tuple(smp)))
             for j in todo:
                 cam_j, cfg_j = _variant(models, resolved, sweep, j)
-                plans = plan_batch(models.robot, cam_j, smp.scenario, cfg_j, chunk=COMPUTE_BLOCK)
+                plans = plan_batch(models.robot, cam_j, smp.scenario, cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
                 table = _Rows.table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j)
                 _write_parquet(out / RESULTS / unit_name(k, j), table)
                 refresh()
