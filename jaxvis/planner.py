@@ -347,28 +347,30 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
         rest = np.arange(take, idx.size)
         queue[:] = [(idx[rest], _take(sub, rest), _take(dsub, rest))] if rest.size else []
 
-    n_dev = len(pool.devs)
-    for lo_round in range(0, B, chunk * n_dev):
-        calls = []  # dispatch a block per device, then wait for them
-        for lo in range(lo_round, min(lo_round + chunk * n_dev, B), chunk):
-            n_real = min(chunk, B - lo)
-            sc = _pad(_take(sc_np, np.arange(lo, lo + n_real)), chunk)
-            calls.append((lo, n_real, sc, pool.submit(pool.next(), _direct_stage, sc)))
-        for lo, n_real, sc, future in calls:
-            direct, plans = future.result()
-            plans = jax.tree_util.tree_map(np.array, plans)  # writable
-            # Without the servo stage every scenario that needs it reads SERVO_FAILED.
-            need = np.nonzero(plans.status[:n_real] == Status.SERVO_FAILED)[0]
-            if need.size:
-                queue.append((lo + need, _take(sc, need), _take(jax.tree_util.tree_map(np.asarray, direct), need)))
-            out.append(jax.tree_util.tree_map(lambda x, n=n_real: x[:n], plans))
-        if sum(e[0].size for e in queue) >= chunk:
-            run_servo(final=False)
-    if queue:
-        run_servo(final=True)
-    plans = _concat(out)
-    for idx, full in pending:
-        for f, v in zip(Plan._fields, full.result()):
-            getattr(plans, f)[idx] = np.asarray(v)[: idx.size]
-    pool.close()
+    try:
+        n_dev = len(pool.devs)
+        for lo_round in range(0, B, chunk * n_dev):
+            calls = []  # dispatch a block per device, then wait for them
+            for lo in range(lo_round, min(lo_round + chunk * n_dev, B), chunk):
+                n_real = min(chunk, B - lo)
+                sc = _pad(_take(sc_np, np.arange(lo, lo + n_real)), chunk)
+                calls.append((lo, n_real, sc, pool.submit(pool.next(), _direct_stage, sc)))
+            for lo, n_real, sc, future in calls:
+                direct, plans = future.result()
+                plans = jax.tree_util.tree_map(np.array, plans)  # writable
+                # Without the servo stage every scenario that needs it reads SERVO_FAILED.
+                need = np.nonzero(plans.status[:n_real] == Status.SERVO_FAILED)[0]
+                if need.size:
+                    queue.append((lo + need, _take(sc, need), _take(jax.tree_util.tree_map(np.asarray, direct), need)))
+                out.append(jax.tree_util.tree_map(lambda x, n=n_real: x[:n], plans))
+            if sum(e[0].size for e in queue) >= chunk:
+                run_servo(final=False)
+        if queue:
+            run_servo(final=True)
+        plans = _concat(out)
+        for idx, full in pending:
+            for f, v in zip(Plan._fields, full.result()):
+                getattr(plans, f)[idx] = np.asarray(v)[: idx.size]
+    finally:
+        pool.close()  # also on Ctrl-C: the device threads finish their call and stop
     return plans
