@@ -331,6 +331,7 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
     todo_rows = sum(rows_of[k] for k in mine) * len(values)
     done_rows = sum(rows_of[k] for k in mine for j in values if unit_name(k, j) in done)
     bar = _bar(todo_rows, done_rows, progress, f"{'sweep' if sweep else 'study'}" + (f" [{p}/{P}]" if P > 1 else ""))
+    bar.set_postfix_str("first chunk compiles the planner (about a minute)")
     try:
         for k in mine:
             todo = [j for j in values if unit_name(k, j) not in done]
@@ -345,6 +346,7 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
                 table = _Rows.table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j)
                 _write_parquet(out / RESULTS / unit_name(k, j), table)
                 refresh()
+                bar.set_postfix_str("")
                 bar.update(hi - lo)
     finally:
         bar.close()
@@ -409,6 +411,9 @@ def _bar(total: int, initial: int, enabled: bool, desc: str):
 
 class _NoBar:
     def update(self, n):
+        pass
+
+    def set_postfix_str(self, s):
         pass
 
     def close(self):
