@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -71,13 +72,19 @@ def _example(args) -> int:
     return 0
 
 
+MAX_DEFAULT_DEVICES = 4
+
+
 def _start_jax(args) -> None:
     """Devices first (before any JAX computation), then the optional multi-process runtime."""
     import jax
 
     import jaxvis as jv
 
-    jv.devices.split_cpu(args.cpu_devices)
+    # One device per core, but at most MAX_DEFAULT_DEVICES: every device compiles its own copy of
+    # the planner (that is what keeps results bitwise independent of the device count), so on a
+    # many-core host the first chunk would otherwise spend minutes compiling.
+    jv.devices.split_cpu(args.cpu_devices or min(os.cpu_count() or 1, MAX_DEFAULT_DEVICES))
     if args.num_processes > 1 or args.coordinator:
         if not args.coordinator or args.process_id is None:
             raise ValueError("multi-process: give --coordinator HOST:PORT, --num-processes N and --process-id I")
@@ -153,7 +160,7 @@ def _add_study_options(p, out_default: str) -> None:
     p.add_argument("--config", default=None, help="TOML file: [robot] [camera] [scenarios] [plan] (jaxvis.studyconfig)")
     p.add_argument("--resume", action="store_true", help="continue the study in --out (same configuration)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: one per core)")
+    p.add_argument("--cpu-devices", type=int, default=None, help=f"XLA CPU devices (default: one per core, at most {MAX_DEFAULT_DEVICES})")
     p.add_argument("--coordinator", default=None, help="multi-process: coordinator HOST:PORT (jax.distributed)")
     p.add_argument("--num-processes", type=int, default=1, help="multi-process: number of processes")
     p.add_argument("--process-id", type=int, default=None, help="multi-process: this process's index")
