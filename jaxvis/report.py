@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import study
+from . import study_results as results
 
 
 def _figure_sweep(s: dict, path: Path) -> None:
@@ -51,8 +51,8 @@ def _figure_study(out: Path, s: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = study.read(out, ["status", "min_margin_px"])
-    ok = np.isin(np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str), study.SUCCESS)
+    t = results.read(out, ["status", "min_margin_px"])
+    ok = np.isin(np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str), results.SUCCESS)
     margin = t["min_margin_px"].to_numpy()[ok]
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
     names = [k for k, v in s["status_counts"].items() if v]
@@ -77,15 +77,15 @@ def _figure_study(out: Path, s: dict, path: Path) -> None:
 def write(out) -> dict:
     """Write ``DIR/report.md`` and ``DIR/report.png``; returns their paths and the summary."""
     out = Path(out)
-    s = study.summarize(out)
+    s = results.summarize(out)
     png, md = out / "report.png", out / "report.md"
     if s["kind"] == "sweep":
         _figure_sweep(s, png)
     else:
         _figure_study(out, s, png)
-    m = study.read_manifest(out)
+    m = results.read_manifest(out)
     text = [f"# {'Sweep' if s['kind'] == 'sweep' else 'Study'} {out.name}", "",
-            study.summary_markdown(s), "", f"![summary]({png.name})", "",
+            results.summary_markdown(s), "", f"![summary]({png.name})", "",
             f"Configuration hash `{m['config_hash'][:16]}`; jaxvis {m['versions']['jaxvis']}, "
             f"jax {m['versions']['jax']}; {m['devices']['local_devices']} {m['devices']['platform']} device(s) "
             f"x {m['devices']['processes']} process(es); {m['units']} result files of up to {m['chunk']:,} rows."]

@@ -38,11 +38,20 @@ from pathlib import Path
 import numpy as np
 
 from . import studyconfig
+from .study_results import (  # noqa: F401  (reading back is part of the study API)
+    MANIFEST,
+    RESULTS,
+    SUCCESS,
+    StudyError,
+    completed,
+    read,
+    read_manifest,
+    summarize,
+    summary_markdown,
+)
 from .studyconfig import ConfigError
 
 FORMAT = "jaxvis-study/1"
-MANIFEST = "_manifest.json"
-RESULTS = "results"
 #: ``plan_batch`` block used by studies: fixed, so results do not depend on ``chunk``.
 COMPUTE_BLOCK = 256
 
@@ -65,10 +74,6 @@ COLUMNS = {
     "servo_joint_limit": "the servo's own path left the joint limits",
     "accepted": "the scenario generator found an accepted draw",
 }
-
-
-class StudyError(RuntimeError):
-    """A study directory that cannot be used as asked (the message says why and what to do)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,20 +165,6 @@ def _differences(a, b, prefix="") -> list:
     return [] if a == b or (a != a and b != b) else [f"{prefix[:-1]}: {a!r} -> {b!r}"]
 
 
-def read_manifest(out) -> dict:
-    path = Path(out) / MANIFEST
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise StudyError(f"{out}: no study here (no {MANIFEST})") from None
-
-
-def completed(out) -> list:
-    """Names of the complete result files."""
-    d = Path(out) / RESULTS
-    return sorted(p.name for p in d.glob("*.parquet") if not p.name.startswith((".", "_"))) if d.exists() else []
-
-
 def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, process_index: int) -> int:
     """Create or check the study directory; returns the chunk size to use."""
     mpath = out / MANIFEST
@@ -201,46 +192,43 @@ def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, proce
     return 10_000 if chunk is None else int(chunk)
 
 
-class _Rows:
+def _table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None):
     """A chunk's plans and scenario parameters as a pyarrow table (``COLUMNS`` + parameters)."""
+    import pyarrow as pa
 
-    @staticmethod
-    def table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None):
-        import pyarrow as pa
+    from .planner import Status
 
-        from .planner import Status
+    status = np.asarray(plans.status)
+    names = np.array([s.name for s in Status], dtype=object)[status]
+    no_path = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+    schemes = np.array(list(cfg.schemes) + [None], dtype=object)
+    scheme_idx = np.where(no_path | (np.asarray(plans.scheme) < 0), len(cfg.schemes), np.asarray(plans.scheme))
 
-        status = np.asarray(plans.status)
-        names = np.array([s.name for s in Status], dtype=object)[status]
-        no_path = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
-        schemes = np.array(list(cfg.schemes) + [None], dtype=object)
-        scheme_idx = np.where(no_path | (np.asarray(plans.scheme) < 0), len(cfg.schemes), np.asarray(plans.scheme))
+    def f32(x):
+        return np.where(no_path, np.nan, np.asarray(x, np.float64)).astype(np.float32)
 
-        def f32(x):
-            return np.where(no_path, np.nan, np.asarray(x, np.float64)).astype(np.float32)
-
-        cols = {
-            "scenario_id": pa.array(np.asarray(ids, np.int64)),
-            "status": pa.array(names.tolist(), pa.string()),
-            "branch": pa.array(np.where(no_path, -1, np.asarray(plans.branch)).astype(np.int8)),
-            "scheme": pa.array(schemes[scheme_idx].tolist(), pa.string()),
-            "n_waypoints": pa.array(np.where(no_path, 0, np.asarray(plans.n_waypoints)).astype(np.int16)),
-            "min_margin_px": pa.array(f32(plans.min_margin)),
-            "joint_travel": pa.array(f32(plans.joint_travel)),
-            "duration_s": pa.array(f32(plans.duration_s)),
-            "servo_steps": pa.array(np.asarray(plans.servo_steps, np.int32)),
-            "servo_converged": pa.array(np.asarray(plans.servo_converged, bool)),
-            "servo_near_singular": pa.array(np.asarray(plans.servo_near_singular, bool)),
-            "servo_joint_limit": pa.array(np.asarray(plans.servo_joint_limit, bool)),
-            "accepted": pa.array(np.asarray(sample.accepted, bool)),
-        }
-        for k, v in sample.params.items():
-            v = np.asarray(v)
-            cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
-        if sweep is not None:
-            cols["sweep_index"] = pa.array(np.full(len(ids), value_index, np.int16))
-            cols[sweep.param] = pa.array(np.full(len(ids), sweep.values[value_index], np.float64))
-        return pa.table(cols)
+    cols = {
+        "scenario_id": pa.array(np.asarray(ids, np.int64)),
+        "status": pa.array(names.tolist(), pa.string()),
+        "branch": pa.array(np.where(no_path, -1, np.asarray(plans.branch)).astype(np.int8)),
+        "scheme": pa.array(schemes[scheme_idx].tolist(), pa.string()),
+        "n_waypoints": pa.array(np.where(no_path, 0, np.asarray(plans.n_waypoints)).astype(np.int16)),
+        "min_margin_px": pa.array(f32(plans.min_margin)),
+        "joint_travel": pa.array(f32(plans.joint_travel)),
+        "duration_s": pa.array(f32(plans.duration_s)),
+        "servo_steps": pa.array(np.asarray(plans.servo_steps, np.int32)),
+        "servo_converged": pa.array(np.asarray(plans.servo_converged, bool)),
+        "servo_near_singular": pa.array(np.asarray(plans.servo_near_singular, bool)),
+        "servo_joint_limit": pa.array(np.asarray(plans.servo_joint_limit, bool)),
+        "accepted": pa.array(np.asarray(sample.accepted, bool)),
+    }
+    for k, v in sample.params.items():
+        v = np.asarray(v)
+        cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
+    if sweep is not None:
+        cols["sweep_index"] = pa.array(np.full(len(ids), value_index, np.int16))
+        cols[sweep.param] = pa.array(np.full(len(ids), sweep.values[value_index], np.float64))
+    return pa.table(cols)
 
 
 def _variant(models: studyconfig.Models, resolved: dict, sweep: Sweep | None, j: int | None):
@@ -343,7 +331,7 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
             for j in todo:
                 cam_j, cfg_j = _variant(models, resolved, sweep, j)
                 plans = plan_batch(models.robot, cam_j, smp.scenario, cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
-                table = _Rows.table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j)
+                table = _table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j)
                 _write_parquet(out / RESULTS / unit_name(k, j), table)
                 refresh()
                 bar.set_postfix_str("")
@@ -401,110 +389,12 @@ def _write_parquet(path: Path, table) -> None:
 
 
 def _bar(total: int, initial: int, enabled: bool, desc: str):
-    if not enabled:
-        return _NoBar()
     from tqdm.auto import tqdm
 
     return tqdm(total=total, initial=initial, desc=desc, unit="scen", unit_scale=True, smoothing=0.1,
-                dynamic_ncols=True)
-
-
-class _NoBar:
-    def update(self, n):
-        pass
-
-    def set_postfix_str(self, s):
-        pass
-
-    def close(self):
-        pass
+                dynamic_ncols=True, disable=not enabled)
 
 
 def sweep(out, param: str, values, n: int, seed: int = 0, **kwargs) -> dict | None:
     """``run`` with ``Sweep(param, values)``: the same tasks planned once per value."""
     return run(out, n, seed, sweep=Sweep(param, tuple(values)), **kwargs)
-
-
-# --------------------------------------------------------------------------- reading back
-
-
-def read(out, columns=None):
-    """The whole study as a pyarrow Table (``.to_pandas()`` for a DataFrame), rows by id."""
-    import pyarrow.parquet as pq
-
-    files = [Path(out) / RESULTS / f for f in completed(out)]
-    if not files:
-        raise StudyError(f"{out}: no result files yet")
-    t = pq.read_table(files[0].parent, columns=columns)
-    keys = [("sweep_index", "ascending")] if "sweep_index" in t.column_names else []
-    return t.sort_by(keys + [("scenario_id", "ascending")]) if "scenario_id" in t.column_names else t
-
-
-SUCCESS = ("DIRECT", "WAYPOINTS")
-
-
-def _stats(status: np.ndarray, n_wp: np.ndarray, margin: np.ndarray) -> dict:
-    from .planner import Status
-
-    n = int(status.size)
-    counts = {s.name: int(np.sum(status == s.name)) for s in Status}
-    ok = np.isin(status, SUCCESS)
-    wp = status == "WAYPOINTS"
-    hist = {int(k): int(np.sum(n_wp[wp] == k)) for k in np.unique(n_wp[wp])}
-    m = margin[ok & np.isfinite(margin)]
-    q = (lambda a: float(np.percentile(m, a))) if m.size else (lambda a: float("nan"))
-    return {
-        "n": n, "status_counts": counts, "status_rates": {k: v / n for k, v in counts.items()},
-        "success_rate": float(ok.mean()), "direct_rate": float((status == "DIRECT").mean()),
-        "waypoint_histogram": hist, "mean_waypoints": float(n_wp[wp].mean()) if wp.any() else float("nan"),
-        "margin_px": {"min": float(m.min()) if m.size else float("nan"), "p5": q(5), "median": q(50), "mean":
-                      float(m.mean()) if m.size else float("nan"), "max": float(m.max()) if m.size else float("nan")},
-    }
-
-
-def summarize(out) -> dict:
-    """Status counts and rates, waypoint-count histogram, margin statistics (successful
-    plans); for a sweep, one such block per value. Raises ``StudyError`` if incomplete."""
-    m = read_manifest(out)
-    if len(completed(out)) < m["units"]:
-        raise StudyError(f"{out}: {len(completed(out))} of {m['units']} result files complete; run with --resume to finish")
-    cols = ["status", "n_waypoints", "min_margin_px"] + (["sweep_index"] if m["sweep"] else [])
-    t = read(out, cols)
-    status = np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str)
-    n_wp = t["n_waypoints"].to_numpy()
-    margin = t["min_margin_px"].to_numpy()
-    if not m["sweep"]:
-        return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin)}
-    idx = t["sweep_index"].to_numpy()
-    per = [dict(value=v, **_stats(status[idx == j], n_wp[idx == j], margin[idx == j]))
-           for j, v in enumerate(m["sweep"]["values"])]
-    return {"kind": "sweep", "n": m["n"], "seed": m["seed"], "param": m["sweep"]["param"], "values": per}
-
-
-def summary_markdown(s: dict) -> str:
-    """The summary as markdown tables."""
-    from .planner import Status
-
-    def pct(x):
-        return f"{100 * x:.1f} %"
-
-    if s["kind"] == "study":
-        lines = [f"{s['n']:,} scenarios (seed {s['seed']}): {pct(s['success_rate'])} planned, "
-                 f"{pct(s['direct_rate'])} by a direct move", "", "| status | count | rate |", "| --- | ---: | ---: |"]
-        lines += [f"| {k} | {v:,} | {pct(s['status_rates'][k])} |" for k, v in s["status_counts"].items() if v]
-        lines += ["", "| waypoints | plans |", "| ---: | ---: |"]
-        lines += [f"| {k} | {v:,} |" for k, v in s["waypoint_histogram"].items()]
-        mm = s["margin_px"]
-        lines += ["", "minimum image margin of the successful plans (px): "
-                  f"min {mm['min']:.1f}, 5th percentile {mm['p5']:.1f}, median {mm['median']:.1f}, "
-                  f"mean {mm['mean']:.1f}, max {mm['max']:.1f}"]
-        return "\n".join(lines)
-    head = "| " + s["param"] + " | planned | direct | " + " | ".join(
-        st.name for st in Status if st.name not in SUCCESS) + " | mean waypoints | margin p5 (px) | margin median (px) |"
-    lines = [f"Sweep of {s['param']} over {len(s['values'])} values, {s['n']:,} scenarios each (seed {s['seed']})",
-             "", head, "|" + " ---: |" * (head.count("|") - 1)]
-    for v in s["values"]:
-        fails = " | ".join(f"{v['status_counts'][st.name]:,}" for st in Status if st.name not in SUCCESS)
-        lines.append(f"| {v['value']:g} | {pct(v['success_rate'])} | {pct(v['direct_rate'])} | {fails} | "
-                     f"{v['mean_waypoints']:.2f} | {v['margin_px']['p5']:.1f} | {v['margin_px']['median']:.1f} |")
-    return "\n".join(lines)
