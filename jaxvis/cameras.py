@@ -6,6 +6,9 @@ from .camera import Camera
 
 #: Sony XC-HR70 frame rate (frames/s), datasheet value for the 1024 x 768 progressive mode.
 XC_HR70_FPS = 30.0
+#: Sony XC-HR70 image size (px) and square pixel pitch (mm), datasheet values.
+XC_HR70_SIZE_PX = (1024.0, 768.0)
+XC_HR70_PIXEL_MM = 4.65e-3
 
 
 def xc_hr70(focal_mm: float = 8.0, dtype=None) -> Camera:
@@ -16,9 +19,9 @@ def xc_hr70(focal_mm: float = 8.0, dtype=None) -> Camera:
     one, so ``focal_mm`` is a free choice), the principal point at the image centre and zero
     skew/distortion. ``fx = fy = focal_mm / 4.65 um``.
     """
-    pixel_mm = 4.65e-3
-    f_px = focal_mm / pixel_mm
+    W, H = XC_HR70_SIZE_PX
+    f_px = focal_mm / XC_HR70_PIXEL_MM
     return Camera.create(
-        fx=f_px, fy=f_px, cx=512.0, cy=384.0, width=1024.0, height=768.0,
+        fx=f_px, fy=f_px, cx=W / 2, cy=H / 2, width=W, height=H,
         name="Sony XC-HR70", dtype=dtype,  # static: keep it free of the lens, so lens sweeps reuse one executable
     )

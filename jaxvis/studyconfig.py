@@ -156,7 +156,9 @@ def _check_models(resolved: dict) -> None:
 
 
 def _half_fov_deg(resolved: dict) -> float:
-    width_mm = 1024 * 4.65e-3
+    from .cameras import XC_HR70_PIXEL_MM, XC_HR70_SIZE_PX
+
+    width_mm = XC_HR70_SIZE_PX[0] * XC_HR70_PIXEL_MM
     return math.degrees(math.atan(width_mm / 2 / resolved["camera"]["focal_mm"]))
 
 
