@@ -132,6 +132,12 @@ def executed_margin(theta: dict, robot: Robot, cam: Camera, scenario: Scenario, 
     return jnp.min(jax.vmap(lambda q: min_margin_at(robot_t, cam_t, view, q, border_px))(q_path))
 
 
+# Compiled once per shape (robot, camera, scenario and the path are arguments, not constants).
+_margin = jax.jit(executed_margin)
+_grad = jax.jit(jax.grad(executed_margin))
+_batch = jax.jit(jax.vmap(executed_margin, in_axes=(0, None, None, None, None, None)))
+
+
 class Report(NamedTuple):
     """``analyze``'s result. Per group (``GROUPS`` order): ``first_order_px`` margin change
     for a one-sigma error, ``loss_probability`` with only that group perturbed. ``gradient``:
@@ -162,25 +168,23 @@ def analyze(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: Plan
     nj = robot.n
     sig = _sigma_tree(sigmas, nj, dt)
     masks = _group_masks(nj, dt)
-    margin = jax.jit(lambda th: executed_margin(th, robot, cam, sc, q_path, border_px))
     zero = _zeros(nj, dt)
-    nominal = float(margin(zero))
-    grad = jax.tree_util.tree_map(np.asarray, jax.jit(jax.grad(lambda th: executed_margin(th, robot, cam, sc, q_path,
-                                                                                            border_px)))(zero))
+    border = jnp.asarray(border_px, dt)
+    nominal = float(_margin(zero, robot, cam, sc, q_path, border))
+    grad = jax.tree_util.tree_map(np.asarray, _grad(zero, robot, cam, sc, q_path, border))
     first = np.array([np.sqrt(sum(float(np.sum((grad[k] * np.asarray(sig[k]) * np.asarray(m[k])) ** 2)) for k in zero))
                       for m in masks.values()])
+    # One set of standard-normal draws, scaled per group (the same draws for every group).
     leaves, tdef = jax.tree_util.tree_flatten(zero)
     keys = jax.random.split(jax.random.PRNGKey(seed), len(leaves))
+    noise = jax.tree_util.tree_unflatten(tdef, [jax.random.normal(k, (n,) + x.shape, dt) for k, x in zip(keys, leaves)])
 
-    def draw(mask):
-        noise = [jax.random.normal(k, (n,) + x.shape, dt) for k, x in zip(keys, leaves)]
-        th = jax.tree_util.tree_unflatten(tdef, noise)
-        return jax.tree_util.tree_map(lambda e, s, m: e * s * m, th, sig, mask)
+    def margins_with(mask):
+        th = jax.tree_util.tree_map(lambda e, s, m: e * s * m, noise, sig, mask)
+        return np.asarray(_batch(th, robot, cam, sc, q_path, border))
 
-    batch = jax.jit(jax.vmap(lambda th: executed_margin(th, robot, cam, sc, q_path, border_px)))
-    ones = jax.tree_util.tree_map(jnp.ones_like, zero)
-    margins = np.asarray(batch(draw(ones)))
-    group_p = np.array([float(np.mean(np.asarray(batch(draw(m))) < 0)) for m in masks.values()])
+    margins = margins_with(jax.tree_util.tree_map(jnp.ones_like, zero))
+    group_p = np.array([float(np.mean(margins_with(m) < 0)) for m in masks.values()])
     order = np.lexsort((first, group_p))  # by loss probability, ties by first-order effect
     return Report(nominal, float(np.mean(margins < 0)), margins, GROUPS, first, group_p, grad,
                   GROUPS[int(order[-1])], int(n), sigmas)
