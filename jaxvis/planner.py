@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .blocks import Pool, block_size, concat, local_devices, pad, take
 from .camera import Camera
 from .direct import DirectResult, _joint_path_report, _segment, evaluate_direct
 from .problem import PlanConfig, Scenario, validate
@@ -190,20 +191,6 @@ def _assemble(robot, cam, scenario, cfg, direct, res, wp, b_end, q_nodes, count,
 # --------------------------------------------------------------------------- host edge
 
 
-def _take(tree, idx):
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], tree)
-
-
-def _pad(tree, size: int):
-    """Pad the leading axis to ``size`` by repeating the first row (results are discarded)."""
-    def one(x):
-        x = np.asarray(x)
-        if x.shape[0] == size:
-            return x
-        return np.concatenate([x, np.repeat(x[:1], size - x.shape[0], axis=0)])
-    return jax.tree_util.tree_map(one, tree)
-
-
 _COMPILED: dict = {}
 
 
@@ -253,61 +240,6 @@ class _NoServo(NamedTuple):
     steps_used: Array
 
 
-#: Scenarios per call are a multiple of this (a multiple of every CPU/GPU vector width).
-BLOCK = 64
-
-
-def _devices(devices) -> list:
-    devs = list(jax.local_devices() if devices is None else devices)
-    if not devs:
-        raise ValueError("plan_batch: devices is empty")
-    return devs
-
-
-def _concat(trees):
-    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *trees)
-
-
-class _Pool:
-    """Blocks of ``chunk`` scenarios sent round-robin to the devices, one call per block.
-
-    Every device runs the same single-device executable on the same block shape, so a
-    scenario's result is bitwise the same whatever the device count or its neighbours (a
-    program partitioned over several devices is compiled differently and rounds differently).
-    Each device has a host thread that issues its calls, so the first call's compilation (one
-    per device) runs in parallel too; the calls themselves return at once (async dispatch).
-    """
-
-    def __init__(self, devs, robot, cam, cfg):
-        from concurrent.futures import ThreadPoolExecutor
-
-        self.devs, self.turn = devs, 0
-        # Traced settings in the robot's dtype: a Python float would otherwise become a strong
-        # float64 array under jax_enable_x64 and promote a float32 plan to float64 in places.
-        dt = jnp.asarray(robot.d).dtype
-        cfg = jax.tree_util.tree_map(lambda x: np.asarray(x, dt), cfg)
-        self.consts = [jax.device_put((robot, cam, cfg), d) for d in devs]
-        self.threads = [ThreadPoolExecutor(1, thread_name_prefix=f"jaxvis-{d}") for d in devs]
-
-    def next(self) -> int:
-        self.turn += 1
-        return (self.turn - 1) % len(self.devs)
-
-    def submit(self, i: int, work, *args):
-        """``work(call, *args)`` on device ``i``'s thread; ``call(fn, sc, *rest)`` runs a stage."""
-        robot, cam, cfg = self.consts[i]
-
-        def run():
-            placed = jax.device_put(args, self.devs[i])
-            return work(lambda fn, sc, *rest: fn(robot, cam, sc, cfg, *rest), *placed)
-
-        return self.threads[i].submit(run)
-
-    def close(self):
-        for t in self.threads:
-            t.shutdown()
-
-
 def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 256,
                devices=None) -> Plan:
     """Plan a batch (leading axis on every ``Scenario`` field); returns a ``Plan`` of numpy arrays.
@@ -322,14 +254,12 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
     bitwise identical whatever the batch, the order, or the device count (tests/test_planner.py).
     """
     validate(robot, cam, scenarios, cfg)
-    if not isinstance(chunk, (int, np.integer)) or chunk < 1:
-        raise ValueError(f"plan_batch: chunk must be an int >= 1, got {chunk!r}")
-    chunk = -(-int(chunk) // BLOCK) * BLOCK
+    chunk = block_size(chunk, "plan_batch")
     dt = jnp.asarray(robot.d).dtype
     sc_np = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=dt), scenarios)
     B = sc_np.q_initial.shape[0]
     direct_fn, full_fn, direct_plan_fn = _stage_fns(robot, cam, cfg)
-    pool = _Pool(_devices(devices), robot, cam, cfg)
+    pool = Pool(local_devices(devices, "plan_batch"), robot, cam, cfg)
 
     def _direct_stage(call, sc):
         direct = call(direct_fn, sc)
@@ -338,14 +268,14 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
 
     def run_servo(final):
         idx = np.concatenate([e[0] for e in queue])
-        sub, dsub = _concat([e[1] for e in queue]), _concat([e[2] for e in queue])
-        take = idx.size if final else idx.size // chunk * chunk
-        for lo in range(0, take, chunk):
-            sl = np.arange(lo, min(lo + chunk, take))
-            args = (_pad(_take(sub, sl), chunk), _pad(_take(dsub, sl), chunk))
+        sub, dsub = concat([e[1] for e in queue]), concat([e[2] for e in queue])
+        n_run = idx.size if final else idx.size // chunk * chunk
+        for lo in range(0, n_run, chunk):
+            sl = np.arange(lo, min(lo + chunk, n_run))
+            args = (pad(take(sub, sl), chunk), pad(take(dsub, sl), chunk))
             pending.append((idx[sl], pool.submit(pool.next(), lambda call, s, d: call(full_fn, s, d), *args)))
-        rest = np.arange(take, idx.size)
-        queue[:] = [(idx[rest], _take(sub, rest), _take(dsub, rest))] if rest.size else []
+        rest = np.arange(n_run, idx.size)
+        queue[:] = [(idx[rest], take(sub, rest), take(dsub, rest))] if rest.size else []
 
     try:
         n_dev = len(pool.devs)
@@ -353,7 +283,7 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
             calls = []  # dispatch a block per device, then wait for them
             for lo in range(lo_round, min(lo_round + chunk * n_dev, B), chunk):
                 n_real = min(chunk, B - lo)
-                sc = _pad(_take(sc_np, np.arange(lo, lo + n_real)), chunk)
+                sc = pad(take(sc_np, np.arange(lo, lo + n_real)), chunk)
                 calls.append((lo, n_real, sc, pool.submit(pool.next(), _direct_stage, sc)))
             for lo, n_real, sc, future in calls:
                 direct, plans = future.result()
@@ -361,13 +291,13 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
                 # Without the servo stage every scenario that needs it reads SERVO_FAILED.
                 need = np.nonzero(plans.status[:n_real] == Status.SERVO_FAILED)[0]
                 if need.size:
-                    queue.append((lo + need, _take(sc, need), _take(jax.tree_util.tree_map(np.asarray, direct), need)))
+                    queue.append((lo + need, take(sc, need), take(jax.tree_util.tree_map(np.asarray, direct), need)))
                 out.append(jax.tree_util.tree_map(lambda x, n=n_real: x[:n], plans))
             if sum(e[0].size for e in queue) >= chunk:
                 run_servo(final=False)
         if queue:
             run_servo(final=True)
-        plans = _concat(out)
+        plans = concat(out)
         for idx, full in pending:
             for f, v in zip(Plan._fields, full.result()):
                 getattr(plans, f)[idx] = np.asarray(v)[: idx.size]

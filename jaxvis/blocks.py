@@ -1,0 +1,92 @@
+"""Fixed-shape blocks of a batch, sent round-robin to the local devices (``plan_batch``,
+``refine_batch``, ``certify_batch``).
+
+Every device runs the same single-device executable on the same block shape, so an item's
+result is bitwise the same whatever the device count, the batch or its neighbours in it (a
+program partitioned over several devices is compiled differently and rounds differently).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: Items per call are a multiple of this (a multiple of every CPU/GPU vector width).
+BLOCK = 64
+
+
+def block_size(chunk, who: str) -> int:
+    """``chunk`` rounded up to a whole number of ``BLOCK``s (``ValueError`` naming ``who``)."""
+    if not isinstance(chunk, (int, np.integer)) or isinstance(chunk, bool) or chunk < 1:
+        raise ValueError(f"{who}: chunk must be an int >= 1, got {chunk!r}")
+    return -(-int(chunk) // BLOCK) * BLOCK
+
+
+def local_devices(devices, who: str) -> list:
+    devs = list(jax.local_devices() if devices is None else devices)
+    if not devs:
+        raise ValueError(f"{who}: devices is empty")
+    return devs
+
+
+def take(tree, idx):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], tree)
+
+
+def pad(tree, size: int):
+    """Pad the leading axis to ``size`` by repeating the first row (results are discarded)."""
+    def one(x):
+        x = np.asarray(x)
+        if x.shape[0] == size:
+            return x
+        return np.concatenate([x, np.repeat(x[:1], size - x.shape[0], axis=0)])
+    return jax.tree_util.tree_map(one, tree)
+
+
+def concat(trees):
+    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *trees)
+
+
+def _in_dtype(tree, dt):
+    """Floating leaves (and Python floats) in ``dt``: a Python float would otherwise become a
+    strong float64 array under ``jax_enable_x64`` and promote a float32 computation in places."""
+    def one(x):
+        a = np.asarray(x)
+        return a.astype(dt) if np.issubdtype(a.dtype, np.floating) else a
+    return jax.tree_util.tree_map(one, tree)
+
+
+class Pool:
+    """One host thread per device, each issuing that device's calls, so the first call's
+    compilation (one per device) runs in parallel too; the calls return at once (async
+    dispatch). ``robot, cam, cfg`` and any ``extra`` constants are placed on every device once.
+    """
+
+    def __init__(self, devs, robot, cam, cfg, *extra):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.devs, self.turn = devs, 0
+        dt = jnp.asarray(robot.d).dtype
+        consts = (robot, cam, _in_dtype(cfg, dt), *_in_dtype(extra, dt))
+        self.consts = [jax.device_put(consts, d) for d in devs]
+        self.threads = [ThreadPoolExecutor(1, thread_name_prefix=f"jaxvis-{d}") for d in devs]
+
+    def next(self) -> int:
+        self.turn += 1
+        return (self.turn - 1) % len(self.devs)
+
+    def submit(self, i: int, work, *args):
+        """``work(call, *args)`` on device ``i``'s thread; ``call(fn, sc, *rest)`` runs
+        ``fn(robot, cam, sc, cfg, *rest, *extra)`` there."""
+        robot, cam, cfg, *extra = self.consts[i]
+
+        def run():
+            placed = jax.device_put(args, self.devs[i])
+            return work(lambda fn, sc, *rest: fn(robot, cam, sc, cfg, *rest, *extra), *placed)
+
+        return self.threads[i].submit(run)
+
+    def close(self):
+        for t in self.threads:
+            t.shutdown()
