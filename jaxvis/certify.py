@@ -28,11 +28,13 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import interp, se3
+from .blocks import Pool, block_size, local_devices, pad, take
 from .camera import Camera, margin_px
 from .direct import _progress, _segment
-from .problem import PlanConfig
+from .problem import PlanConfig, validate
 from .robot import Robot, fk_frames
 from .visibility import MIN_DEPTH_M
 
@@ -113,8 +115,11 @@ def certify_segment(robot: Robot, cam: Camera, T_ee_cam: Array, T_base_obj: Arra
     if scheme == "cartesian":
         raise ValueError("certify: the cartesian scheme is not monotone in joint space; certify joint schemes only")
     X_world = se3.transform_points(jnp.asarray(T_base_obj), jnp.asarray(points_obj))
+    return _certify(robot, cam, T_ee_cam, X_world, q0, q1, _segment(robot, scheme, q0, q1, cfg), cfg, budget, split)
+
+
+def _certify(robot, cam, T_ee_cam, X_world, q0, q1, seg, cfg: PlanConfig, budget: int, split: int) -> Certificate:
     L = lever_bounds(robot, T_ee_cam)
-    seg = _segment(robot, scheme, q0, q1, cfg)
     q_at_s = lambda s: q0 + _progress(seg, s) * (q1 - q0)
     s = interp.dense_s(cfg.samples, q0.dtype)
     qs = jax.vmap(q_at_s)(s)
@@ -142,36 +147,107 @@ def certify_segment(robot: Robot, cam: Camera, T_ee_cam: Array, T_base_obj: Arra
     )
 
 
-def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, budget: int = 64, split: int = 4):
-    """Certificates for every segment of a plan (``Plan`` from ``plan``; jittable, vmappable).
+def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, budget: int = 64, split: int = 4,
+                 segments: int | None = None):
+    """Certificates for the segments of a plan (``Plan`` from ``plan``; jittable, vmappable).
 
-    Returns ``(Certificate with a leading segment axis (2**max_depth,), plan_certified)``;
-    segments past the used ones read certified. Segments use the plan's scheme (waypoint plans
-    ``cfg.schemes[0]``, a cartesian first scheme counting as linear, as the planner does);
-    a direct cartesian move cannot be certified and reads uncertified.
+    Returns ``(Certificate with a leading segment axis, plan_certified)``: the first
+    ``segments`` (static; default all ``2**max_depth``; 1 is enough for direct plans) segments,
+    those past the used ones reading certified. Segments use the plan's scheme (waypoint plans
+    ``cfg.schemes[0]``, a Cartesian first scheme counting as linear, as the planner does); a
+    direct Cartesian move cannot be certified and reads uncertified.
     """
     from .planner import Status
 
-    T_base_obj = scenario.T_base_obj(robot)
+    X_world = se3.transform_points(scenario.T_base_obj(robot), jnp.asarray(scenario.points_obj))
     wp = jnp.asarray(plan.waypoints)
-    used = jnp.arange(wp.shape[0] - 1) < plan.n_waypoints + 1
-    schemes = [s if s != "cartesian" else None for s in cfg.schemes]
+    S = wp.shape[0] - 1 if segments is None else int(segments)
+    wp = wp[: S + 1]
+    used = jnp.arange(S) < plan.n_waypoints + 1
+    is_direct = plan.status == Status.DIRECT
+    k = jnp.where(is_direct, jnp.maximum(plan.scheme, 0), len(cfg.schemes))  # len: the waypoint scheme
+    cartesian = jnp.asarray([s == "cartesian" for s in cfg.schemes] + [False])[k]
     wp_scheme = cfg.schemes[0] if cfg.schemes[0] != "cartesian" else "linear"
+    names = [s if s != "cartesian" else "linear" for s in cfg.schemes] + [wp_scheme]
 
     def one(qa, qb):
-        certs = []
-        for s in schemes + [wp_scheme]:
-            if s is None:
-                nan = jnp.full((), jnp.nan, qa.dtype)
-                certs.append(Certificate(jnp.asarray(False), jnp.asarray(False), nan, nan, jnp.int32(-1)))
-            else:
-                certs.append(certify_segment(robot, cam, scenario.T_ee_cam, T_base_obj, scenario.points_obj, qa, qb, s,
-                                             cfg, budget, split))
-        # the plan's scheme: its index for a direct move, the waypoint scheme otherwise
-        k = jnp.where(plan.status == Status.DIRECT, jnp.maximum(plan.scheme, 0), len(schemes))
-        return jax.tree_util.tree_map(lambda *x: jnp.stack(x)[k], *certs)
+        # Every scheme's timing (cheap: no kinematics), the plan's selected, one certification.
+        segs = [_segment(robot, name, qa, qb, cfg) for name in names]
+        seg = jax.tree_util.tree_map(lambda *x: jnp.stack(x)[k], *segs)
+        c = _certify(robot, cam, scenario.T_ee_cam, X_world, qa, qb, seg, cfg, budget, split)
+        return c._replace(certified=c.certified & ~cartesian)
 
     c = jax.vmap(one)(wp[:-1], wp[1:])
     c = c._replace(certified=jnp.where(used, c.certified, True), sampled_visible=jnp.where(used, c.sampled_visible, True))
-    has_path = (plan.status == Status.DIRECT) | (plan.status == Status.WAYPOINTS)
-    return c, has_path & jnp.all(c.certified)
+    has_path = is_direct | (plan.status == Status.WAYPOINTS)
+    return c, has_path & jnp.all(c.certified) & (plan.n_waypoints + 1 <= S)
+
+
+_COMPILED: dict = {}
+
+
+def _batch_fn(robot, cam, cfg, segments, budget, split):
+    key = (jax.tree_util.tree_structure((robot, cam, cfg)), segments, budget, split)
+    if key not in _COMPILED:
+        def one(robot, cam, sc, cfg, plan):  # the argument order of blocks.Pool's calls
+            return certify_plan(robot, cam, sc, plan, cfg, budget, split, segments)
+
+        _COMPILED[key] = jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, 0)))
+    return _COMPILED[key]
+
+
+class PlanCertificates(NamedTuple):
+    """``certify_batch``'s result (numpy): ``certified`` ``(B,)`` the whole plan; per plan, over
+    its used segments, ``lower_bound_px`` the least certified lower bound (``-inf``: none) and
+    ``uncertified_segments``; ``segments`` the full per-segment ``Certificate`` ``(B, S)``."""
+
+    certified: np.ndarray
+    lower_bound_px: np.ndarray
+    uncertified_segments: np.ndarray
+    segments: Certificate
+
+
+def certify_batch(robot: Robot, cam: Camera, scenarios, plans, cfg: PlanConfig, chunk: int = 256, devices=None,
+                  budget: int = 64, split: int = 4) -> PlanCertificates:
+    """Certify a batch of plans (``plan_batch``'s output or ``refine_batch``'s ``.plan``).
+
+    Direct plans (one segment) and waypoint plans (every segment) run as two programs in
+    blocks of ``chunk`` on the block pool (``jaxvis.blocks``); plans without a path read
+    uncertified with ``-inf`` bounds.
+    """
+    from .planner import Status
+
+    validate(robot, cam, scenarios, cfg)
+    chunk = block_size(chunk, "certify_batch")
+    dt = jnp.asarray(robot.d).dtype
+    sc_np = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=dt), scenarios)
+    plans = jax.tree_util.tree_map(np.asarray, plans)
+    B, C = plans.waypoints.shape[:2]
+    S = C - 1
+    inf = np.full((B, S), -np.inf, dt)
+    seg = Certificate(np.zeros((B, S), bool), np.zeros((B, S), bool), inf, inf.copy(), np.full((B, S), -1, np.int32))
+    out = np.zeros(B, bool)
+    pool = Pool(local_devices(devices, "certify_batch"), robot, cam, cfg)
+    try:
+        jobs = []
+        for status, n_seg in ((Status.DIRECT, 1), (Status.WAYPOINTS, S)):
+            idx = np.nonzero(plans.status == status)[0]
+            fn = _batch_fn(robot, cam, cfg, n_seg, budget, split)
+            for lo in range(0, idx.size, chunk):
+                sl = idx[lo:lo + chunk]
+                args = (pad(take(sc_np, sl), chunk), pad(take(plans, sl), chunk))
+                jobs.append((sl, n_seg, pool.submit(pool.next(), lambda call, s, p, fn=fn: call(fn, s, p), *args)))
+        for sl, n_seg, fut in jobs:
+            c, ok = jax.tree_util.tree_map(lambda x, n=sl.size: np.asarray(x)[:n], fut.result())
+            out[sl] = ok
+            for f in Certificate._fields:
+                getattr(seg, f)[sl, :n_seg] = getattr(c, f)
+            seg.certified[sl, n_seg:] = True
+            seg.sampled_visible[sl, n_seg:] = True
+    finally:
+        pool.close()
+    used = np.arange(S)[None] < plans.n_waypoints[:, None] + 1
+    has = np.isin(plans.status, [Status.DIRECT, Status.WAYPOINTS])
+    lower = np.where(has, np.min(np.where(used, seg.lower_bound_px, np.inf), axis=1), -np.inf)
+    unc = np.where(has, np.sum(used & ~seg.certified, axis=1), 0).astype(np.int32)
+    return PlanCertificates(out, lower.astype(dt), unc, seg)
