@@ -121,14 +121,15 @@ def _report(args) -> int:
     return 0
 
 
-def _sensitivity(args) -> int:
+def _scenario(args):
+    """``(robot, cam, scenario, cfg, description)``: the paper's scenario (``--reduced-fov``) or
+    row ``--id`` of the study in ``--study``."""
     import jax
 
     import jaxvis as jv
-    from jaxvis import sensitivity, studyconfig
+    from jaxvis import studyconfig
     from jaxvis.study import read_manifest
 
-    sig = sensitivity.Sigmas(**{f: getattr(args, f) for f in sensitivity.Sigmas.__dataclass_fields__})
     if args.study:
         m = read_manifest(args.study)
         if args.id is None or not 0 <= args.id < m["n"]:
@@ -137,10 +138,19 @@ def _sensitivity(args) -> int:
         robot, cam, cfg = models.robot, models.camera, models.plan
         sc = jv.scenarios.random(robot, cam, 1, m["seed"], args.id, **models.scenario_options)
         sc = jax.tree_util.tree_map(lambda x: x[0], sc)
-        what = f"scenario {args.id} of the study in {args.study}"
-    else:
-        robot, cam, sc, cfg = jv.scenarios.paper(reduced_fov=args.reduced_fov)
-        what = "the paper's scenario" + (" with the reduced field of view" if args.reduced_fov else "")
+        return robot, cam, sc, cfg, f"scenario {args.id} of the study in {args.study}"
+    robot, cam, sc, cfg = jv.scenarios.paper(reduced_fov=args.reduced_fov)
+    return robot, cam, sc, cfg, "the paper's scenario" + (" with the reduced field of view" if args.reduced_fov else "")
+
+
+def _sensitivity(args) -> int:
+    import jax
+
+    import jaxvis as jv
+    from jaxvis import sensitivity
+
+    sig = sensitivity.Sigmas(**{f: getattr(args, f) for f in sensitivity.Sigmas.__dataclass_fields__})
+    robot, cam, sc, cfg, what = _scenario(args)
     plan = jax.jit(jv.plan)(robot, cam, sc, cfg)
     status = jv.Status(int(plan.status))
     if status not in (jv.Status.DIRECT, jv.Status.WAYPOINTS, jv.Status.WAYPOINTS_EXHAUSTED):
@@ -150,6 +160,41 @@ def _sensitivity(args) -> int:
     r = sensitivity.analyze(robot, cam, sc, plan, cfg, sig, n=args.samples, seed=args.seed, border_px=args.border_px)
     print(sensitivity.report_markdown(r))
     return 0
+
+
+def _refine_config(args):
+    from jaxvis.refine import RefineConfig
+
+    return RefineConfig(steps=args.refine_steps, drop=args.drop.replace("-", "_"), rescue=args.rescue)
+
+
+def _plan(args) -> int:
+    from jaxvis import plan_cmd
+
+    refine = _refine_config(args) if args.refine else None
+    robot, cam, sc, cfg, what = _scenario(args)
+    plan_cmd.run(robot, cam, sc, cfg, what, refine=refine, certify=args.certify, json_path=args.json,
+                 figure=args.figure)
+    return 0
+
+
+def _add_scenario_options(p) -> None:
+    p.add_argument("--reduced-fov", action="store_true", help="the paper's scenario with the narrower lens (a waypoint plan)")
+    p.add_argument("--study", default=None, help="take the scenario from this study directory (with --id)")
+    p.add_argument("--id", type=int, default=None, help="scenario id in --study")
+
+
+def _add_refine_options(p) -> None:
+    from jaxvis.refine import DROP_MODES, RefineConfig
+
+    p.add_argument("--refine", action="store_true", help="move the waypoints to widen the least margin (optax), "
+                   "then drop unneeded ones (jaxvis.refine)")
+    p.add_argument("--refine-steps", type=int, default=RefineConfig.steps, help=f"optimizer steps (default {RefineConfig.steps})")
+    p.add_argument("--drop", default="keep-margin", choices=[m.replace("_", "-") for m in DROP_MODES],
+                   help="drop a waypoint when its replacement keeps the original margin (default), "
+                        "is merely visible, or never")
+    p.add_argument("--rescue", action="store_true", help="also try to repair WAYPOINTS_EXHAUSTED plans")
+    p.add_argument("--certify", action="store_true", help="certify every segment visible between samples (jaxvis.certify)")
 
 
 def _add_study_options(p, out_default: str) -> None:
@@ -184,11 +229,16 @@ def main(argv=None) -> int:
     sw.add_argument("--param", required=True, help="what to sweep: one of " + ", ".join(_sweepable()))
     sw.add_argument("--values", required=True, help="'a,b,c' or 'start:stop:count' (ends included)")
     _add_study_options(sw, "jaxvis-sweep")
+    pl = sub.add_parser("plan", help="plan one scenario (the paper's, or one of a study), optionally refined "
+                        "and certified: tables, JSON, figure")
+    _add_scenario_options(pl)
+    _add_refine_options(pl)
+    pl.add_argument("--json", default=None, help="write the plan (and refinement, certificates) as JSON here")
+    pl.add_argument("--figure", default=None, help="write the image trajectories (PNG) here")
+    pl.set_defaults(func=_plan)
     se = sub.add_parser("sensitivity", help="probability that a plan loses the target under model error, and "
                         "which error matters most (Monte Carlo and jax.grad)")
-    se.add_argument("--reduced-fov", action="store_true", help="the paper's scenario with the narrower lens (a waypoint plan)")
-    se.add_argument("--study", default=None, help="take the scenario from this study directory (with --id)")
-    se.add_argument("--id", type=int, default=None, help="scenario id in --study")
+    _add_scenario_options(se)
     se.add_argument("--samples", type=int, default=10_000, help="Monte Carlo draws (default 10,000)")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--border-px", type=float, default=0.0, help="margin counted from here (default 0: the image edge)")
