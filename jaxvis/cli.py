@@ -100,9 +100,10 @@ def _study(args) -> int:
     sweep = None
     if args.command == "sweep":
         sweep = study.Sweep(args.param, study.parse_values(args.values))
+    refine = _refine_config(args) if args.refine else None
     _start_jax(args)
     s = study.run(args.out, args.n, args.seed, chunk=args.chunk, config=config, resume=args.resume,
-                  progress=not args.no_progress, sweep=sweep)
+                  progress=not args.no_progress, sweep=sweep, refine=refine, certify=args.certify)
     if s is not None:
         print(study.summary_markdown(s))
         if sweep is not None:
@@ -209,6 +210,7 @@ def _add_study_options(p, out_default: str) -> None:
     p.add_argument("--coordinator", default=None, help="multi-process: coordinator HOST:PORT (jax.distributed)")
     p.add_argument("--num-processes", type=int, default=1, help="multi-process: number of processes")
     p.add_argument("--process-id", type=int, default=None, help="multi-process: this process's index")
+    _add_refine_options(p)
     p.set_defaults(func=_study)
 
 

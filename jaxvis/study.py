@@ -76,6 +76,23 @@ COLUMNS = {
 }
 
 
+#: Columns added by ``refine=`` (the columns above stay the planner's plan, i.e. "before").
+REFINE_COLUMNS = {
+    "refined_status": "status after refinement (WAYPOINTS plans may become DIRECT; rescued ones WAYPOINTS)",
+    "refined_n_waypoints": "interior waypoints after refinement",
+    "refined_min_margin_px": "least image margin along the refined plan, px",
+    "margin_ceiling_px": "the smaller margin of the start and goal views: no waypoints can beat it "
+                         "(NaN where nothing was refined)",
+    "refine_dropped": "waypoints removed by the refinement",
+}
+#: Columns added by ``certify=True`` (for the final plan: refined where ``refine=`` was given).
+CERTIFY_COLUMNS = {
+    "certified": "no vertex can leave the image between samples on any segment (jaxvis.certify)",
+    "certified_lower_bound_px": "least certified lower bound of the margin over the segments, px "
+                                "(-inf: a segment could not be certified; NaN: no path)",
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class Sweep:
     """Vary one traced configuration value over ``values`` on the same scenarios."""
@@ -149,11 +166,15 @@ def unit_name(chunk_index: int, value_index: int | None) -> str:
     return stem if value_index is None else f"v{value_index:03d}-{stem}"
 
 
-def _identity(n: int, seed: int, resolved: dict, sweep: Sweep | None) -> dict:
-    return {
+def _identity(n: int, seed: int, resolved: dict, sweep: Sweep | None, refine, certify: bool) -> dict:
+    ident = {
         "format": FORMAT, "kind": "sweep" if sweep else "study", "n": int(n), "seed": int(seed), "config": resolved,
         "sweep": None if sweep is None else {"param": sweep.param, "values": list(sweep.values)},
     }
+    if refine is not None or certify:  # absent otherwise: plain studies keep their identity
+        ident["postprocess"] = {"refine": None if refine is None else dataclasses.asdict(refine),
+                                "certify": bool(certify)}
+    return ident
 
 
 def _differences(a, b, prefix="") -> list:
@@ -170,7 +191,7 @@ def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, proce
     mpath = out / MANIFEST
     if mpath.exists():
         m = json.loads(mpath.read_text())
-        old = {k: m.get(k) for k in ident}
+        old = {k: m.get(k) for k in set(ident) | ({"postprocess"} & set(m))}
         if m.get("config_hash") != digest:
             diffs = _differences(old, ident)
             raise StudyError(
@@ -192,15 +213,28 @@ def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, proce
     return 10_000 if chunk is None else int(chunk)
 
 
-def _table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None):
-    """A chunk's plans and scenario parameters as a pyarrow table (``COLUMNS`` + parameters)."""
+def _no_path(status):
+    from .planner import Status
+
+    return np.isin(np.asarray(status), [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+
+
+def _status_names(status):
+    from .planner import Status
+
+    return np.array([s.name for s in Status], dtype=object)[np.asarray(status)].tolist()
+
+
+def _table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None, refined=None, certs=None):
+    """A chunk's plans and scenario parameters as a pyarrow table (``COLUMNS`` + parameters,
+    ``REFINE_COLUMNS`` / ``CERTIFY_COLUMNS`` when given)."""
     import pyarrow as pa
 
     from .planner import Status
 
     status = np.asarray(plans.status)
-    names = np.array([s.name for s in Status], dtype=object)[status]
-    no_path = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+    names = _status_names(status)
+    no_path = _no_path(status)
     schemes = np.array(list(cfg.schemes) + [None], dtype=object)
     scheme_idx = np.where(no_path | (np.asarray(plans.scheme) < 0), len(cfg.schemes), np.asarray(plans.scheme))
 
@@ -209,7 +243,7 @@ def _table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None
 
     cols = {
         "scenario_id": pa.array(np.asarray(ids, np.int64)),
-        "status": pa.array(names.tolist(), pa.string()),
+        "status": pa.array(names, pa.string()),
         "branch": pa.array(np.where(no_path, -1, np.asarray(plans.branch)).astype(np.int8)),
         "scheme": pa.array(schemes[scheme_idx].tolist(), pa.string()),
         "n_waypoints": pa.array(np.where(no_path, 0, np.asarray(plans.n_waypoints)).astype(np.int16)),
@@ -225,6 +259,21 @@ def _table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None
     for k, v in sample.params.items():
         v = np.asarray(v)
         cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
+    if refined is not None:
+        rp = refined.plan
+        none = _no_path(rp.status)
+        touched = refined.moved | (status == Status.WAYPOINTS) | refined.rescued
+        cols["refined_status"] = pa.array(_status_names(rp.status), pa.string())
+        cols["refined_n_waypoints"] = pa.array(np.where(none, 0, np.asarray(rp.n_waypoints)).astype(np.int16))
+        cols["refined_min_margin_px"] = pa.array(np.where(none, np.nan, np.asarray(rp.min_margin, np.float64)).astype(np.float32))
+        cols["margin_ceiling_px"] = pa.array(np.where(touched, np.asarray(refined.ceiling_px, np.float64), np.nan)
+                                             .astype(np.float32))
+        cols["refine_dropped"] = pa.array(np.asarray(refined.dropped).astype(np.int16))
+    if certs is not None:
+        final = status if refined is None else np.asarray(refined.plan.status)
+        cols["certified"] = pa.array(np.asarray(certs.certified, bool))
+        cols["certified_lower_bound_px"] = pa.array(
+            np.where(_no_path(final), np.nan, np.asarray(certs.lower_bound_px, np.float64)).astype(np.float32))
     if sweep is not None:
         cols["sweep_index"] = pa.array(np.full(len(ids), value_index, np.int16))
         cols[sweep.param] = pa.array(np.full(len(ids), sweep.values[value_index], np.float64))
@@ -249,19 +298,28 @@ def _process() -> tuple[int, int]:
 
 
 def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resume: bool = False,
-        progress: bool = True, sweep: Sweep | None = None, devices=None, log=print) -> dict | None:
+        progress: bool = True, sweep: Sweep | None = None, devices=None, log=print, refine=None,
+        certify: bool = False) -> dict | None:
     """Run (or resume) a study of ``n`` random tasks from ``seed`` into directory ``out``.
 
     ``config``: a resolved dict, a dict of overrides, a TOML path, or None (defaults; see
     ``jaxvis.studyconfig``). ``chunk``: scenarios per result file (default 10,000; a resumed
     study keeps its own). ``sweep``: plan the same tasks once per value of a traced setting.
     ``devices``: the local devices to use (default: all; results do not depend on it).
+    ``refine``: a ``jaxvis.refine.RefineConfig``: every plan is also refined (``REFINE_COLUMNS``);
+    ``certify``: the final plans are certified between samples (``CERTIFY_COLUMNS``). Both are
+    part of the study's identity.
     Returns the summary (``summarize``) when every chunk is complete, else None (other
     processes still working). Raises ``ConfigError`` / ``StudyError`` before any computation.
     """
     from . import scenarios
+    from .certify import certify_batch
     from .planner import plan_batch
     from .problem import validate
+    from .refine import RefineConfig, refine_batch
+
+    if refine is not None and not isinstance(refine, RefineConfig):
+        raise ConfigError(f"study: refine must be a jaxvis.refine.RefineConfig or None, got {refine!r}")
 
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ConfigError(f"study: n must be an int >= 1, got {n!r}")
@@ -274,7 +332,7 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
     else:
         resolved = studyconfig.resolve(config)
     models = studyconfig.build(resolved)
-    ident = _identity(n, seed, resolved, sweep)
+    ident = _identity(n, seed, resolved, sweep, refine, certify)
     digest = studyconfig.digest(ident)
     out = Path(out)
     p, P = _process()
@@ -291,7 +349,8 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
 
     manifest = {
         **ident, "config_hash": digest, "chunk": chunk, "chunks": n_chunks, "units": units,
-        "columns": COLUMNS, "versions": _versions(),
+        "columns": {**COLUMNS, **(REFINE_COLUMNS if refine is not None else {}),
+                    **(CERTIFY_COLUMNS if certify else {})}, "versions": _versions(),
         "devices": {"platform": jax.devices()[0].platform,
                     "local_devices": jax.local_device_count() if devices is None else len(list(devices)),
                     "processes": P},
@@ -331,7 +390,14 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
             for j in todo:
                 cam_j, cfg_j = _variant(models, resolved, sweep, j)
                 plans = plan_batch(models.robot, cam_j, smp.scenario, cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
-                table = _table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j)
+                refined = certs = None
+                if refine is not None:
+                    refined = refine_batch(models.robot, cam_j, smp.scenario, plans, cfg_j, refine,
+                                           chunk=COMPUTE_BLOCK, devices=devices)
+                if certify:
+                    certs = certify_batch(models.robot, cam_j, smp.scenario, plans if refined is None else refined.plan,
+                                          cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
+                table = _table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j, refined, certs)
                 _write_parquet(out / RESULTS / unit_name(k, j), table)
                 refresh()
                 bar.set_postfix_str("")

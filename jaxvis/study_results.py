@@ -66,19 +66,60 @@ def _stats(status: np.ndarray, n_wp: np.ndarray, margin: np.ndarray) -> dict:
     }
 
 
+_POST_COLUMNS = ("refined_status", "refined_n_waypoints", "refined_min_margin_px", "margin_ceiling_px",
+                 "refine_dropped", "certified")
+
+
+def _post_stats(status, margin, post: dict) -> dict:
+    """Refinement (margins of the waypoint plans before and after, drops, rescues) and the
+    certified fraction, where the study has those columns."""
+    out = {}
+    pct = lambda a, q: float(np.percentile(a, q)) if a.size else float("nan")  # noqa: E731
+    mean = lambda a: float(a.mean()) if a.size else float("nan")  # noqa: E731
+    if "refined_status" in post:
+        after_status = post["refined_status"].astype(str)
+        wp = status == "WAYPOINTS"
+        before, after = margin[wp], post["refined_min_margin_px"][wp]
+        ceiling = post["margin_ceiling_px"][wp]
+        out["refine"] = {
+            "waypoint_plans": int(wp.sum()),
+            "margin_before_px": {"p5": pct(before, 5), "median": pct(before, 50), "mean": mean(before)},
+            "margin_after_px": {"p5": pct(after, 5), "median": pct(after, 50), "mean": mean(after)},
+            "improved": int(np.sum(after > before + 1e-3)),
+            "at_ceiling": int(np.sum(after >= ceiling - 0.5)),
+            "waypoints_dropped": int(post["refine_dropped"][wp].sum()),
+            "became_direct": int(np.sum(wp & (after_status == "DIRECT"))),
+            "rescued": int(np.sum((status == "WAYPOINTS_EXHAUSTED") & (after_status == "WAYPOINTS"))),
+            "success_rate_after": float(np.isin(after_status, SUCCESS).mean()),
+        }
+    if "certified" in post:
+        final = post["refined_status"].astype(str) if "refined_status" in post else status
+        has = np.isin(final, SUCCESS)
+        cert = post["certified"].astype(bool)
+        out["certified"] = {
+            "plans": int(has.sum()), "certified": int(cert[has].sum()),
+            "fraction": mean(cert[has]), "direct_fraction": mean(cert[final == "DIRECT"]),
+            "waypoints_fraction": mean(cert[final == "WAYPOINTS"]),
+        }
+    return out
+
+
 def summarize(out) -> dict:
     """Status counts and rates, waypoint-count histogram, margin statistics (successful
     plans); for a sweep, one such block per value. Raises ``StudyError`` if incomplete."""
     m = read_manifest(out)
     if len(completed(out)) < m["units"]:
         raise StudyError(f"{out}: {len(completed(out))} of {m['units']} result files complete; run with --resume to finish")
-    cols = ["status", "n_waypoints", "min_margin_px"] + (["sweep_index"] if m["sweep"] else [])
+    extra = [c for c in _POST_COLUMNS if c in m["columns"]]
+    cols = ["status", "n_waypoints", "min_margin_px"] + extra + (["sweep_index"] if m["sweep"] else [])
     t = read(out, cols)
     status = np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str)
     n_wp = t["n_waypoints"].to_numpy()
     margin = t["min_margin_px"].to_numpy()
+    post = {c: np.asarray(t[c].to_numpy(zero_copy_only=False)) for c in extra}
     if not m["sweep"]:
-        return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin)}
+        return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin),
+                **_post_stats(status, margin, post)}
     idx = t["sweep_index"].to_numpy()
     per = [dict(value=v, **_stats(status[idx == j], n_wp[idx == j], margin[idx == j]))
            for j, v in enumerate(m["sweep"]["values"])]
@@ -102,6 +143,19 @@ def summary_markdown(s: dict) -> str:
         lines += ["", "minimum image margin of the successful plans (px): "
                   f"min {mm['min']:.1f}, 5th percentile {mm['p5']:.1f}, median {mm['median']:.1f}, "
                   f"mean {mm['mean']:.1f}, max {mm['max']:.1f}"]
+        if "refine" in s:
+            r = s["refine"]
+            b, a = r["margin_before_px"], r["margin_after_px"]
+            lines += ["", f"refinement of the {r['waypoint_plans']:,} waypoint plans: least margin median "
+                      f"{b['median']:.1f} -> {a['median']:.1f} px, 5th percentile {b['p5']:.1f} -> {a['p5']:.1f} px, "
+                      f"mean {b['mean']:.1f} -> {a['mean']:.1f} px; {r['improved']:,} improved, {r['at_ceiling']:,} at "
+                      f"the bound the start and goal views set; {r['waypoints_dropped']:,} waypoints dropped "
+                      f"({r['became_direct']:,} plans became direct); {r['rescued']:,} exhausted plans rescued "
+                      f"(planned after refinement: {pct(r['success_rate_after'])})"]
+        if "certified" in s:
+            c = s["certified"]
+            lines += ["", f"certified visible between samples: {c['certified']:,} of {c['plans']:,} plans "
+                      f"({pct(c['fraction'])}; direct {pct(c['direct_fraction'])}, waypoints {pct(c['waypoints_fraction'])})"]
         return "\n".join(lines)
     head = "| " + s["param"] + " | planned | direct | " + " | ".join(
         st.name for st in Status if st.name not in SUCCESS) + " | mean waypoints | margin p5 (px) | margin median (px) |"

@@ -17,6 +17,7 @@ import pytest
 
 from jaxvis import report, study, studyconfig
 from jaxvis.cli import main
+from jaxvis.refine import RefineConfig
 from jaxvis.study import StudyError
 
 # Small shapes keep compilation short. float64 and these plan settings are those of
@@ -255,3 +256,35 @@ def test_sweep_reuses_one_executable_and_reports(reference, tmp_path):
     assert "| border_px |" in md and "report.png" in md and r["figure"].stat().st_size > 10_000
     r2 = report.write(reference[0])
     assert "| DIRECT |" in r2["markdown"].read_text()
+
+
+def test_refine_and_certify_add_columns_and_summary(reference, tmp_path):
+    _, _, ref_rows = reference
+    out = tmp_path / "post"
+    # tests/test_refine.py's settings: its refinement program serves here too
+    s = study.run(out, 256, SEED, chunk=256, config=SMALL, progress=False, refine=RefineConfig(rescue=True), certify=True)
+    t = study.read(out)
+    base = ref_rows.slice(0, 256)
+    _assert_same_rows(t.select(base.column_names), base)  # the planner's columns are untouched
+    assert set(study.REFINE_COLUMNS) | set(study.CERTIFY_COLUMNS) <= set(t.column_names)
+    col = lambda c: np.asarray(t[c].to_numpy(zero_copy_only=False))  # noqa: E731
+    status, after = col("status").astype(str), col("refined_status").astype(str)
+    wp = status == "WAYPOINTS"
+    assert wp.sum() >= 10
+    assert (col("refined_min_margin_px")[wp] >= col("min_margin_px")[wp]).all()
+    assert (col("refined_min_margin_px")[wp] <= col("margin_ceiling_px")[wp] + 1e-3).all()
+    changed = status != after
+    assert set(zip(status[changed], after[changed])) <= {("WAYPOINTS", "DIRECT"), ("WAYPOINTS_EXHAUSTED", "WAYPOINTS")}
+    has = np.isin(after, ["DIRECT", "WAYPOINTS"])
+    assert not col("certified")[~has].any()
+    no_path = np.isin(after, ["NO_IK", "NOT_VISIBLE_AT_ENDS", "INVALID", "SERVO_FAILED"])
+    assert np.isnan(col("certified_lower_bound_px")[no_path]).all()
+    lb = col("certified_lower_bound_px")[has & col("certified")]
+    assert (lb >= 0).all() and (lb <= col("refined_min_margin_px")[has & col("certified")] + 1e-3).all()
+    assert s["refine"]["waypoint_plans"] == wp.sum() and s["refine"]["rescued"] == int(np.sum(changed & (after == "WAYPOINTS")))
+    assert s["certified"]["plans"] == has.sum() and 0.5 < s["certified"]["fraction"] <= 1.0
+    md = study.summary_markdown(s)
+    assert "refinement of the" in md and "certified visible between samples" in md
+    # Part of the study's identity: without them it is another study.
+    with pytest.raises(StudyError, match="postprocess"):
+        study.run(out, 256, SEED, chunk=256, config=SMALL, progress=False, resume=True)
