@@ -11,10 +11,6 @@ import jaxvis as jv
 from jaxvis import figures, paper
 from jaxvis.demo import run as run_demo
 
-#: Claims the frozen scenario does not meet (a documented near miss: see the module notes of
-#: experiments/find_paper_scenario.py and the note on the issue). Anything else failing is a bug.
-KNOWN_MISSES = {"significant in-plane and out-of-plane rotation"}
-
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
@@ -44,18 +40,39 @@ def test_demo_writes_its_figures_and_json(demo):
     assert min(np.abs(wp[-1] - np.asarray(g)).max() for g in goal) < 1e-9  # ... to an exact IK solution
 
 
-def test_the_frozen_scenario_meets_every_claim_but_the_known_misses(demo):
+def test_the_frozen_scenario_meets_every_claim(demo):
     _, rep = demo
-    failed = {c["claim"] for c in rep["claims"] if not c["pass"]}
-    assert failed == KNOWN_MISSES, rep["claims"]
+    failed = [c for c in rep["claims"] if not c["pass"]]
+    assert not failed, failed
     # the headline numbers, independently of check()'s wording
+    s = rep["setup"]
+    assert s["start_tilt_deg"] <= paper.OVERHEAD_DEG
+    assert s["in_plane_deg"] >= paper.SIGNIFICANT_DEG and s["out_of_plane_deg"] >= paper.SIGNIFICANT_DEG
     assert rep["ik"]["solutions"] == 8 and rep["ik"]["within_limits"] == 4
-    assert rep["direct"]["linear"]["visible_branches"] == 2 and rep["direct"]["linear"]["chosen_is_min_travel"]
+    lin = rep["direct"]["linear"]
+    assert lin["visible_branches"] == 2 and lin["chosen_is_min_travel"]
+    # the two visible branches are wrist-flip twins: same shoulder and elbow, one flipped
+    a, b = (label.split("/") for label in lin["visible"])
+    assert a[:2] == b[:2] and {a[2], b[2]} == {"flip", "noflip"}
     assert rep["reduced_fov"]["direct"]["linear"]["visible_branches"] == 0
     assert rep["reduced_fov"]["fov_reduction"] == pytest.approx(0.33, abs=0.005)
     assert rep["servo"]["converged"] and rep["servo"]["damping_active"] and rep["servo"]["path_points"] > 1000
-    assert rep["waypoints"]["status"] == "WAYPOINTS" and rep["waypoints"]["configurations_sent"] == 3
+    assert rep["waypoints"]["status"] == "WAYPOINTS" and rep["waypoints"]["count"] == 1
+    assert rep["waypoints"]["configurations_sent"] == 3
     assert all(m >= 0 for m in rep["waypoints"]["segment_margins_px"])
+
+
+def test_the_frozen_camera_mount_is_within_the_searched_ranges():
+    """The hand-eye transform of the frozen scenario: the camera near the J6 axis (0-3 cm
+    sideways, 0-6 cm along the flange axis), its optical axis tilted at most 40 deg from it
+    (the ranges documented in experiments/find_paper_scenario.py)."""
+    data = paper.frozen_data()
+    T = np.asarray(data["T_ee_cam"])
+    np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6)
+    assert 0.0 <= T[0, 3] <= 0.03 and abs(T[1, 3]) < 1e-9 and 0.0 <= T[2, 3] <= 0.06
+    tilt = np.degrees(np.arccos(np.clip(T[2, 2], -1.0, 1.0)))
+    assert 0.0 <= tilt <= data["mount_tilt_max_deg"] <= 40.0
+    assert data["claims_passed"] == data["claims"] == 12
 
 
 def test_waypoint_plan_passes_a_ten_times_finer_check(demo):
