@@ -11,13 +11,9 @@ import jax
 import numpy as np
 
 from . import figures
-from .certify import certify_batch
-from .planner import Plan, Status, plan_batch
-from .refine import RefineConfig, refine_batch, waypoint_scheme
-
-#: Block size of the batch programs used for one scenario: the one studies use
-#: (``study.COMPUTE_BLOCK``), so a process that runs both compiles each program once.
-BLOCK = 256
+from .certify import certify_plan
+from .planner import Plan, Status, plan
+from .refine import RefineConfig, refine_plan, waypoint_scheme
 
 
 def _plan_dict(p: Plan, cfg) -> dict:
@@ -47,21 +43,27 @@ def _print_plan(title: str, d: dict) -> None:
         print(f"  {k:<6}" + "".join(f"{np.degrees(x):>10.1f}" for x in q) + seg)
 
 
+_JIT = {}
+
+
+def _jit(name, fn):
+    if name not in _JIT:
+        _JIT[name] = jax.jit(fn)
+    return _JIT[name]
+
+
 def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None, certify: bool = False,
         json_path=None, figure=None) -> dict:
     """Plan ``scenario``; ``refine``: a ``RefineConfig`` to refine with; ``certify``: certify the
     final plan's segments. Prints the tables; returns (and writes to ``json_path``) the record."""
-    one = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], scenario)
-    first = lambda tree: jax.tree_util.tree_map(lambda x: x[0], tree)  # noqa: E731
-    plans = plan_batch(robot, cam, one, cfg, chunk=BLOCK)
-    p = first(plans)
+    p = _jit("plan", plan)(robot, cam, scenario, cfg)
     out = {"scenario": what, "border_px": float(cfg.border_px), "plan": _plan_dict(p, cfg)}
     print(what)
     _print_plan("planned", out["plan"])
-    final = plans
+    final = p
     if refine is not None:
-        rb = refine_batch(robot, cam, one, plans, cfg, refine, chunk=BLOCK)
-        final, r = rb.plan, first(rb)
+        r = _jit("refine", refine_plan)(robot, cam, scenario, p, cfg, refine)
+        final = r.plan
         out["refined"] = {**_plan_dict(r.plan, cfg), "margin_before_px": float(r.margin_before_px),
                           "margin_after_px": float(r.margin_after_px), "dropped": int(r.dropped),
                           "ceiling_px": float(r.ceiling_px), "rescued": bool(r.rescued), "changed": bool(r.moved)}
@@ -72,9 +74,8 @@ def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None
         else:
             print(f"\nrefine: nothing to refine ({Status(int(p.status)).name} plan)")
     if certify:
-        cb = certify_batch(robot, cam, one, final, cfg, chunk=BLOCK)
-        certs, ok = first(cb.segments), cb.certified[0]
-        n_seg = int(final.n_waypoints[0]) + 1
+        certs, ok = _jit("certify", certify_plan)(robot, cam, scenario, final, cfg)
+        n_seg = int(final.n_waypoints) + 1
         out["certified"] = {
             "plan": bool(ok),
             "segments": np.asarray(certs.certified)[:n_seg].tolist(),
