@@ -288,3 +288,23 @@ def test_refine_and_certify_add_columns_and_summary(reference, tmp_path):
     # Part of the study's identity: without them it is another study.
     with pytest.raises(StudyError, match="postprocess"):
         study.run(out, 256, SEED, chunk=256, config=SMALL, progress=False, resume=True)
+
+
+def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, capsys):
+    out, _, rows = reference
+    status = np.asarray(rows["status"].to_numpy(zero_copy_only=False)).astype(str)
+    k = int(rows["scenario_id"].to_numpy()[np.nonzero(status == "WAYPOINTS")[0][0]])
+    j, png = tmp_path / "plan.json", tmp_path / "plan.png"
+    assert main(["plan", "--study", str(out), "--id", str(k), "--refine", "--certify", "--json", str(j),
+                 "--figure", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert f"scenario {k} of the study" in text and "refined:" in text and "certified visible" in text
+    d = json.loads(j.read_text())
+    assert d["plan"]["status"] == "WAYPOINTS"
+    assert d["plan"]["min_margin_px"] == pytest.approx(float(rows["min_margin_px"].to_numpy()[k]), abs=1e-3)
+    assert d["refined"]["margin_after_px"] >= d["refined"]["margin_before_px"] == pytest.approx(d["plan"]["min_margin_px"])
+    assert len(d["refined"]["q"]) == d["refined"]["waypoints"] + 2
+    assert len(d["certified"]["segments"]) == d["refined"]["waypoints"] + 1
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["plan", "--study", str(out)]) == 2  # no --id
+    assert "--id" in capsys.readouterr().err
