@@ -6,11 +6,13 @@ with ``jax.vmap``. See the README for a tour and the design notes for convention
 
 from . import cameras, devices, interp, robots, scenarios, se3, target
 from .camera import Camera, image_margin, interaction_matrix, normalize, project
+from .certify import certify_batch, certify_plan
 from .direct import DirectResult, PathReport, evaluate_direct
 from .ik import IKSolution, branch_labels, ik
 from .interp import interpolate
 from .planner import Plan, Status, plan, plan_batch
 from .problem import PlanConfig, Scenario
+from .refine import RefineConfig, refine_batch, refine_plan
 from .robot import Robot, fk, jacobian
 from .servo import ServoConfig, servo, servo_camera
 from .target import box_vertices, boxes_vertices
@@ -25,6 +27,7 @@ __all__ = [
     "PathReport",
     "Plan",
     "PlanConfig",
+    "RefineConfig",
     "Scenario",
     "ServoConfig",
     "Status",
@@ -33,6 +36,8 @@ __all__ = [
     "boxes_vertices",
     "branch_labels",
     "cameras",
+    "certify_batch",
+    "certify_plan",
     "devices",
     "evaluate_direct",
     "fk",
@@ -46,6 +51,8 @@ __all__ = [
     "plan",
     "plan_batch",
     "project",
+    "refine_batch",
+    "refine_plan",
     "robots",
     "scenarios",
     "se3",
