@@ -178,6 +178,7 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
     keep = jnp.arange(C) <= n_int + 1
     if rcfg.drop != "never":
         need = floor if rcfg.drop == "keep_margin" else jnp.zeros((), dt)
+
         def drop_step(carry, i):
             prev, keep = carry
             m, ok, _ = exact(prev, best[i + 1])

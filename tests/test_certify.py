@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import jaxvis as jv
-from jaxvis.certify import _state, certify_plan, certify_segment, lever_bounds
+from jaxvis.certify import _state, certify_batch, certify_plan, certify_segment, lever_bounds
 from jaxvis.visibility import min_margin_at, prepare_view
 
-N = 600
+N = 2000  # thousands of random segments, each also sampled 100x more densely
 
 
 @pytest.fixture(scope="module")
@@ -78,25 +78,32 @@ def test_lever_bounds_bound_the_axis_distances(segments):
     assert np.all(np.diff(L) <= 0)  # farther joints have shorter chains
 
 
-def test_certify_plan_marks_each_used_segment(segments):
+def test_certify_batch_marks_each_used_segment(segments):
     robot, cam, scs, q1, ok = segments
-    # tests/test_planner.py's CFG and studies' block of 256: the planner programs are shared
+    # tests/test_planner.py's CFG and studies' block of 256: the planner programs are shared,
+    # and tests/test_study.py's certified study uses these certification programs
     cfg = jv.PlanConfig(border_px=10.0, schemes=("linear",), samples=64, max_frames=0, servo_steps=300)
     sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[:256], scs)
     plans = jv.plan_batch(robot, cam, sub, cfg, chunk=256)
-    f = jax.jit(lambda sc, p: certify_plan(robot, cam, sc, p, cfg))
-    seen = set()
-    for status in (jv.Status.DIRECT, jv.Status.WAYPOINTS):
-        for i in np.nonzero(plans.status == status)[0][:3]:
-            p = jax.tree_util.tree_map(lambda x, i=i: x[i], plans)
-            sc = jax.tree_util.tree_map(lambda x, i=i: x[i], sub)
-            c, certified = f(sc, p)
-            used = int(p.n_waypoints) + 1
-            assert np.asarray(c.certified).shape == (2**cfg.max_depth,)
-            assert np.asarray(c.certified)[used:].all()  # unused segments read certified
-            assert np.asarray(c.sampled_visible)[:used].all()  # the planner's own (sampled) verdict
-            assert bool(certified) == bool(np.asarray(c.certified).all())
-            lb = np.asarray(c.lower_bound_px)[:used]
-            assert (lb[np.isfinite(lb)] <= np.asarray(p.segment_margin)[:used][np.isfinite(lb)] + 1e-9).all()
-            seen.add(int(status))
-    assert seen == {jv.Status.DIRECT, jv.Status.WAYPOINTS}
+    res = certify_batch(robot, cam, sub, plans, cfg, chunk=256)
+    c = res.segments
+    S = 2**cfg.max_depth
+    assert c.certified.shape == (256, S)
+    used = np.arange(S)[None] < plans.n_waypoints[:, None] + 1
+    has = np.isin(plans.status, [jv.Status.DIRECT, jv.Status.WAYPOINTS])
+    assert {int(s) for s in plans.status[has]} == {jv.Status.DIRECT, jv.Status.WAYPOINTS}
+    assert c.certified[has][~used[has]].all()  # unused segments of a plan read certified
+    assert c.sampled_visible[has][used[has]].all()  # the planner's own (sampled) verdict
+    np.testing.assert_array_equal(res.certified, has & c.certified.all(axis=1))
+    lb = np.where(used, c.lower_bound_px, np.nan)[has]
+    seg = np.where(used, plans.segment_margin, np.nan)[has]
+    fin = np.isfinite(lb)
+    assert (lb[fin] <= seg[fin] + 1e-9).all()  # a lower bound on the sampled margin
+    assert not res.certified[~has].any() and np.isneginf(res.lower_bound_px[~has]).all()
+    assert 0.6 < res.certified[has].mean() <= 1.0
+    # one plan through certify_plan directly: the same verdicts
+    i = int(np.nonzero(plans.status == jv.Status.WAYPOINTS)[0][0])
+    one = jax.tree_util.tree_map(lambda x: np.asarray(x)[i], (sub, plans))
+    c1, ok1 = jax.jit(lambda sc, p: certify_plan(robot, cam, sc, p, cfg))(*one)
+    assert bool(ok1) == bool(res.certified[i])
+    np.testing.assert_array_equal(np.asarray(c1.certified), c.certified[i])
