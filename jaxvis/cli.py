@@ -100,7 +100,7 @@ def _study(args) -> int:
     sweep = None
     if args.command == "sweep":
         sweep = study.Sweep(args.param, study.parse_values(args.values))
-    refine = _refine_config(args) if args.refine else None
+    refine = _refine_config(args)
     _start_jax(args)
     s = study.run(args.out, args.n, args.seed, chunk=args.chunk, config=config, resume=args.resume,
                   progress=not args.no_progress, sweep=sweep, refine=refine, certify=args.certify)
@@ -164,15 +164,21 @@ def _sensitivity(args) -> int:
 
 
 def _refine_config(args):
+    """The ``RefineConfig`` of ``--refine`` and its options (None without ``--refine``)."""
     from jaxvis.refine import RefineConfig
 
-    return RefineConfig(steps=args.refine_steps, drop=args.drop.replace("-", "_"), rescue=args.rescue)
+    rcfg = RefineConfig(steps=args.refine_steps, drop=args.drop.replace("-", "_"), rescue=args.rescue)
+    if not args.refine:
+        if rcfg != RefineConfig():
+            raise ValueError("--refine-steps, --drop and --rescue set how to refine: add --refine")
+        return None
+    return rcfg
 
 
 def _plan(args) -> int:
     from jaxvis import plan_cmd
 
-    refine = _refine_config(args) if args.refine else None
+    refine = _refine_config(args)
     robot, cam, sc, cfg, what = _scenario(args)
     plan_cmd.run(robot, cam, sc, cfg, what, refine=refine, certify=args.certify, json_path=args.json,
                  figure=args.figure)
@@ -253,6 +259,12 @@ def main(argv=None) -> int:
     rp = sub.add_parser("report", help="summary (markdown) and figure (PNG) of a study or sweep directory")
     rp.add_argument("dir", help="study or sweep directory")
     rp.set_defaults(func=_report)
+    be = sub.add_parser("bench", help="benchmarks: every workload in float32 and float64, scaling, flop counts "
+                        "and the toolboxes side by side (tables, JSON, PNG)")
+    from jaxvis import bench
+
+    bench.add_arguments(be)
+    be.set_defaults(func=bench.main_args)
     args = parser.parse_args(argv)
     from jaxvis.study import StudyError
 
