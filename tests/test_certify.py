@@ -104,6 +104,6 @@ def test_certify_batch_marks_each_used_segment(segments):
     # one plan through certify_plan directly: the same verdicts
     i = int(np.nonzero(plans.status == jv.Status.WAYPOINTS)[0][0])
     one = jax.tree_util.tree_map(lambda x: np.asarray(x)[i], (sub, plans))
-    c1, ok1 = jax.jit(lambda sc, p: certify_plan(robot, cam, sc, p, cfg))(*one)
+    c1, ok1 = jax.jit(certify_plan)(robot, cam, *one, cfg)  # as `jaxvis plan --certify` calls it
     assert bool(ok1) == bool(res.certified[i])
     np.testing.assert_array_equal(np.asarray(c1.certified), c.certified[i])

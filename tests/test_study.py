@@ -133,9 +133,9 @@ def test_study_rows_summary_and_identity_across_chunks(reference, tmp_path):
     df = pandas.read_parquet(out / "results")
     assert len(df) == N and df["scenario_id"].is_unique
     # Other chunkings give the same rows, bitwise.
-    s2 = study.run(tmp_path / "c128", N, SEED, chunk=128, config=SMALL, progress=False)
-    assert len(study.completed(tmp_path / "c128")) == 8
-    _assert_same_rows(ref, study.read(tmp_path / "c128"))
+    s2 = study.run(tmp_path / "c250", N, SEED, chunk=250, config=SMALL, progress=False)
+    assert len(study.completed(tmp_path / "c250")) == 4
+    _assert_same_rows(ref, study.read(tmp_path / "c250"))
     assert s2["status_counts"] == s["status_counts"]
 
 
@@ -183,7 +183,8 @@ def test_full_disk_leaves_complete_files_and_resume_finishes(reference, tmp_path
 
 def test_kill_9_then_resume_on_other_devices(reference, small_toml, jax_cache, tmp_path):
     out = tmp_path / "killed"
-    args = ["study", "--n", N, "--seed", SEED, "--chunk", 64, "--config", small_toml, "--out", out, "--no-progress"]
+    # chunks of 250: whole compute blocks of 256 (smaller chunks pad every one to a block)
+    args = ["study", "--n", N, "--seed", SEED, "--chunk", 250, "--config", small_toml, "--out", out, "--no-progress"]
     proc = subprocess.Popen(_cli(*args, "--cpu-devices", 2), env=jax_cache, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True)
     try:
@@ -196,12 +197,12 @@ def test_kill_9_then_resume_on_other_devices(reference, small_toml, jax_cache, t
     done = study.completed(out)
     assert 2 <= len(done) and proc.returncode == -signal.SIGKILL, proc.stderr.read()[-2000:]
     for f in done:  # what is there is complete
-        assert pq.read_table(out / "results" / f).num_rows == 64
+        assert pq.read_table(out / "results" / f).num_rows == 250
     before = {f: os.stat(out / "results" / f).st_mtime_ns for f in done}
     r = subprocess.run(_cli(*args, "--cpu-devices", 1, "--resume"), env=jax_cache, capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "DIRECT" in r.stdout and len(study.completed(out)) == 16
+    assert "DIRECT" in r.stdout and len(study.completed(out)) == 4
     assert all(os.stat(out / "results" / f).st_mtime_ns == t for f, t in before.items())  # not redone
     assert not [p for p in os.listdir(out / "results") if p.endswith(".tmp")]
     _assert_same_rows(reference[2], study.read(out))
@@ -214,13 +215,13 @@ def test_two_processes_share_a_study(reference, small_toml, jax_cache, tmp_path)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    args = ["study", "--n", N, "--seed", SEED, "--chunk", 128, "--config", small_toml, "--out", out, "--no-progress",
+    args = ["study", "--n", N, "--seed", SEED, "--chunk", 250, "--config", small_toml, "--out", out, "--no-progress",
             "--cpu-devices", 1, "--coordinator", f"127.0.0.1:{port}", "--num-processes", 2]
     procs = [subprocess.Popen(_cli(*args, "--process-id", i), env=jax_cache, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for i in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
-    assert len(study.completed(out)) == 8
+    assert len(study.completed(out)) == 4
     _assert_same_rows(reference[2], study.read(out))
     assert study.read_manifest(out)["devices"]["processes"] == 2
 
