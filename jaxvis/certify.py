@@ -167,8 +167,7 @@ def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, bud
     is_direct = plan.status == Status.DIRECT
     k = jnp.where(is_direct, jnp.maximum(plan.scheme, 0), len(cfg.schemes))  # len: the waypoint scheme
     cartesian = jnp.asarray([s == "cartesian" for s in cfg.schemes] + [False])[k]
-    wp_scheme = cfg.schemes[0] if cfg.schemes[0] != "cartesian" else "linear"
-    names = [s if s != "cartesian" else "linear" for s in cfg.schemes] + [wp_scheme]
+    names = [s if s != "cartesian" else "linear" for s in cfg.schemes] + [cfg.waypoint_scheme]
 
     def one(qa, qb):
         # Every scheme's timing (cheap: no kinematics), the plan's selected, one certification.

@@ -13,14 +13,14 @@ import numpy as np
 from . import figures
 from .certify import certify_plan
 from .planner import Plan, Status, plan
-from .refine import RefineConfig, refine_plan, waypoint_scheme
+from .refine import RefineConfig, refine_plan
 
 
 def _plan_dict(p: Plan, cfg) -> dict:
     n = int(p.n_waypoints)
     status = Status(int(p.status))
     has_path = status in (Status.DIRECT, Status.WAYPOINTS, Status.WAYPOINTS_EXHAUSTED)
-    scheme = cfg.schemes[int(p.scheme)] if status == Status.DIRECT else waypoint_scheme(cfg)
+    scheme = cfg.schemes[int(p.scheme)] if status == Status.DIRECT else cfg.waypoint_scheme
     return {
         "status": status.name, "waypoints": n, "configurations_sent": n + 2 if has_path else 0,
         "scheme": scheme if has_path else None,

@@ -100,7 +100,7 @@ def _waypoint_stage(robot, cam, scenario, cfg: PlanConfig, direct: DirectResult)
     d_end = jnp.linalg.norm(direct.q_goal - res.q[-1], axis=-1)
     b_end = jnp.argmin(jnp.where(direct.branch_valid, d_end, jnp.inf)).astype(jnp.int32)
     q_path = res.q.at[-1].set(direct.q_goal[b_end])
-    scheme = cfg.schemes[0] if cfg.schemes[0] != "cartesian" else "linear"
+    scheme = cfg.waypoint_scheme
 
     def segment_report(qa, qb):
         return _joint_path_report(robot, cam, view, qa, qb, _segment(robot, scheme, qa, qb, cfg), cfg)

@@ -101,6 +101,11 @@ class PlanConfig:
         if not isinstance(self.max_frames, int) or self.max_frames < 0:
             raise ValueError(f"PlanConfig.max_frames: need an int >= 0 (0 = no frame sampling), got {self.max_frames!r}")
 
+    @property
+    def waypoint_scheme(self) -> str:
+        """The scheme waypoint segments run: ``schemes[0]``, a Cartesian one executed joint-linear."""
+        return self.schemes[0] if self.schemes[0] != "cartesian" else "linear"
+
 
 def validate(robot: Robot, cam, scenario: Scenario, cfg: PlanConfig) -> None:
     """Host-edge checks before tracing; raises ``ValueError`` naming the field and the problem.

@@ -112,16 +112,10 @@ class Refined(NamedTuple):
     rescued: Array
 
 
-def waypoint_scheme(cfg: PlanConfig) -> str:
-    """The scheme of waypoint segments: ``cfg.schemes[0]``, a Cartesian one counting as joint-linear
-    (as the planner executes them)."""
-    return cfg.schemes[0] if cfg.schemes[0] != "cartesian" else "linear"
-
-
 def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConfig,
                 rcfg: RefineConfig = RefineConfig()) -> Refined:
     """Refine one plan (jittable; ``vmap`` over scenario and plan for a batch, or ``refine_batch``)."""
-    scheme = waypoint_scheme(cfg)
+    scheme = cfg.waypoint_scheme
     view = prepare_view(robot, scenario.T_ee_cam, scenario.T_base_obj(robot), scenario.points_obj)
     nodes = jnp.asarray(plan.waypoints)
     dt = nodes.dtype

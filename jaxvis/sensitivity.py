@@ -104,9 +104,7 @@ def executed_joints(robot: Robot, plan: Plan, cfg: PlanConfig) -> np.ndarray:
         raise ValueError(f"sensitivity: the plan has no path (status {Status(st).name})")
     wp = np.asarray(plan.waypoints)
     used = int(plan.n_waypoints) + 1
-    scheme = cfg.schemes[int(plan.scheme)] if st == Status.DIRECT else cfg.schemes[0]
-    if st != Status.DIRECT and scheme == "cartesian":
-        scheme = "linear"  # waypoint segments are joint-space (planner._waypoint_stage)
+    scheme = cfg.schemes[int(plan.scheme)] if st == Status.DIRECT else cfg.waypoint_scheme
     s = interp.dense_s(cfg.samples, jnp.asarray(robot.d).dtype)
     out = []
     for j in range(used):
