@@ -44,6 +44,11 @@ def pad(tree, size: int):
     return jax.tree_util.tree_map(one, tree)
 
 
+def unpad(tree, n: int):
+    """The first ``n`` rows of every leaf, as numpy (waits for a device result)."""
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[:n], tree)
+
+
 def concat(trees):
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *trees)
 
@@ -86,6 +91,17 @@ class Pool:
             return work(lambda fn, sc, *rest: fn(robot, cam, sc, cfg, *rest, *extra), *placed)
 
         return self.threads[i].submit(run)
+
+    def map_rows(self, fn, rows, chunk: int, *trees) -> list:
+        """``fn`` on ``rows`` of ``trees`` in blocks of ``chunk`` (the last one padded), round-robin
+        over the devices; returns ``[(block rows, result)]`` with each result as numpy, unpadded
+        (waiting for it)."""
+        pending = []
+        for lo in range(0, len(rows), chunk):
+            sl = rows[lo:lo + chunk]
+            args = [pad(take(t, sl), chunk) for t in trees]
+            pending.append((sl, self.submit(self.next(), lambda call, *b: call(fn, *b), *args)))
+        return [(sl, unpad(f.result(), len(sl))) for sl, f in pending]
 
     def close(self):
         for t in self.threads:

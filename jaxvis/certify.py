@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import interp, se3
-from .blocks import Pool, block_size, local_devices, pad, take
+from .blocks import Pool, block_size, local_devices
 from .camera import Camera, margin_px
 from .direct import _progress, _segment
 from .problem import PlanConfig, validate
@@ -228,21 +228,15 @@ def certify_batch(robot: Robot, cam: Camera, scenarios, plans, cfg: PlanConfig, 
     out = np.zeros(B, bool)
     pool = Pool(local_devices(devices, "certify_batch"), robot, cam, cfg)
     try:
-        jobs = []
         for status, n_seg in ((Status.DIRECT, 1), (Status.WAYPOINTS, S)):
             idx = np.nonzero(plans.status == status)[0]
             fn = _batch_fn(robot, cam, cfg, n_seg, budget, split)
-            for lo in range(0, idx.size, chunk):
-                sl = idx[lo:lo + chunk]
-                args = (pad(take(sc_np, sl), chunk), pad(take(plans, sl), chunk))
-                jobs.append((sl, n_seg, pool.submit(pool.next(), lambda call, s, p, fn=fn: call(fn, s, p), *args)))
-        for sl, n_seg, fut in jobs:
-            c, ok = jax.tree_util.tree_map(lambda x, n=sl.size: np.asarray(x)[:n], fut.result())
-            out[sl] = ok
-            for f in Certificate._fields:
-                getattr(seg, f)[sl, :n_seg] = getattr(c, f)
-            seg.certified[sl, n_seg:] = True
-            seg.sampled_visible[sl, n_seg:] = True
+            for sl, (c, ok) in pool.map_rows(fn, idx, chunk, sc_np, plans):
+                out[sl] = ok
+                for f in Certificate._fields:
+                    getattr(seg, f)[sl, :n_seg] = getattr(c, f)
+                seg.certified[sl, n_seg:] = True
+                seg.sampled_visible[sl, n_seg:] = True
     finally:
         pool.close()
     used = np.arange(S)[None] < plans.n_waypoints[:, None] + 1

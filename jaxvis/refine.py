@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .blocks import Pool, block_size, concat, local_devices, pad, take
+from .blocks import Pool, block_size, concat, local_devices
 from .camera import Camera
 from .direct import _joint_path_report, _progress, _segment
 from .planner import Plan, Status
@@ -255,12 +255,7 @@ def refine_batch(robot: Robot, cam: Camera, scenarios: Scenario, plans: Plan, cf
     fn = _batch_fn(robot, cam, cfg, rcfg)
     pool = Pool(local_devices(devices, "refine_batch"), robot, cam, cfg, rcfg)
     try:
-        pending = []
-        for lo_ in range(0, idx.size, chunk):
-            sl = idx[lo_:lo_ + chunk]
-            args = (pad(take(sc_np, sl), chunk), pad(take(plans, sl), chunk))
-            pending.append((sl, pool.submit(pool.next(), lambda call, s, p: call(fn, s, p), *args)))
-        res = concat([jax.tree_util.tree_map(lambda x, n=sl.size: np.asarray(x)[:n], f.result()) for sl, f in pending])
+        res = concat([r for _, r in pool.map_rows(fn, idx, chunk, sc_np, plans)])
     finally:
         pool.close()
     for f, v in zip(Plan._fields, res.plan):
