@@ -49,49 +49,12 @@ from .study_results import (  # noqa: F401  (reading back is part of the study A
     summarize,
     summary_markdown,
 )
+from .study_rows import CERTIFY_COLUMNS, COLUMNS, REFINE_COLUMNS, table
 from .studyconfig import ConfigError
 
 FORMAT = "jaxvis-study/1"
 #: ``plan_batch`` block used by studies: fixed, so results do not depend on ``chunk``.
 COMPUTE_BLOCK = 256
-
-#: One row per scenario, then the generator's drawn parameters (``scenarios.Sample.params``)
-#: and, in a sweep, ``sweep_index`` and the swept value under its own name. Where no path was
-#: produced (``NO_IK``, ``NOT_VISIBLE_AT_ENDS``, ``INVALID``, ``SERVO_FAILED``) margins, travel
-#: and duration are NaN, ``branch`` -1, ``scheme`` null and ``n_waypoints`` 0.
-COLUMNS = {
-    "scenario_id": "task index in the seeded stream (int64)",
-    "status": "planner status name (DIRECT, WAYPOINTS, ...)",
-    "branch": "IK branch of the goal configuration (-1: none)",
-    "scheme": "interpolation scheme of the plan (null: none)",
-    "n_waypoints": "interior waypoints (0 for a direct move)",
-    "min_margin_px": "least image margin along the plan, px (negative: a violation)",
-    "joint_travel": "joint-space path length of the plan, rad",
-    "duration_s": "duration of the executed motion, s",
-    "servo_steps": "virtual IBVS steps used (0 when the servo stage did not decide)",
-    "servo_converged": "the servo converged (servo-stage plans)",
-    "servo_near_singular": "the servo passed near a singularity (damping active)",
-    "servo_joint_limit": "the servo's own path left the joint limits",
-    "accepted": "the scenario generator found an accepted draw",
-}
-
-
-#: Columns added by ``refine=`` (the columns above stay the planner's plan, i.e. "before").
-REFINE_COLUMNS = {
-    "refined_status": "status after refinement (WAYPOINTS plans may become DIRECT; rescued ones WAYPOINTS)",
-    "refined_n_waypoints": "interior waypoints after refinement",
-    "refined_min_margin_px": "least image margin along the refined plan, px",
-    "margin_ceiling_px": "the smaller margin of the start and goal views: no waypoints can beat it "
-                         "(NaN where nothing was refined)",
-    "refine_dropped": "waypoints removed by the refinement",
-}
-#: Columns added by ``certify=True`` (for the final plan: refined where ``refine=`` was given).
-CERTIFY_COLUMNS = {
-    "certified": "no vertex can leave the image between samples on any segment (jaxvis.certify)",
-    "certified_lower_bound_px": "least certified lower bound of the margin over the segments, px "
-                                "(-inf: a segment could not be certified; NaN: no path)",
-}
-
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
@@ -213,73 +176,6 @@ def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, proce
     return 10_000 if chunk is None else int(chunk)
 
 
-def _no_path(status):
-    from .planner import Status
-
-    return np.isin(np.asarray(status), [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
-
-
-def _status_names(status):
-    from .planner import Status
-
-    return np.array([s.name for s in Status], dtype=object)[np.asarray(status)].tolist()
-
-
-def _table(ids, plans, sample, cfg, sweep: Sweep | None, value_index: int | None, refined=None, certs=None):
-    """A chunk's plans and scenario parameters as a pyarrow table (``COLUMNS`` + parameters,
-    ``REFINE_COLUMNS`` / ``CERTIFY_COLUMNS`` when given)."""
-    import pyarrow as pa
-
-    from .planner import Status
-
-    status = np.asarray(plans.status)
-    names = _status_names(status)
-    no_path = _no_path(status)
-    schemes = np.array(list(cfg.schemes) + [None], dtype=object)
-    scheme_idx = np.where(no_path | (np.asarray(plans.scheme) < 0), len(cfg.schemes), np.asarray(plans.scheme))
-
-    def f32(x):
-        return np.where(no_path, np.nan, np.asarray(x, np.float64)).astype(np.float32)
-
-    cols = {
-        "scenario_id": pa.array(np.asarray(ids, np.int64)),
-        "status": pa.array(names, pa.string()),
-        "branch": pa.array(np.where(no_path, -1, np.asarray(plans.branch)).astype(np.int8)),
-        "scheme": pa.array(schemes[scheme_idx].tolist(), pa.string()),
-        "n_waypoints": pa.array(np.where(no_path, 0, np.asarray(plans.n_waypoints)).astype(np.int16)),
-        "min_margin_px": pa.array(f32(plans.min_margin)),
-        "joint_travel": pa.array(f32(plans.joint_travel)),
-        "duration_s": pa.array(f32(plans.duration_s)),
-        "servo_steps": pa.array(np.asarray(plans.servo_steps, np.int32)),
-        "servo_converged": pa.array(np.asarray(plans.servo_converged, bool)),
-        "servo_near_singular": pa.array(np.asarray(plans.servo_near_singular, bool)),
-        "servo_joint_limit": pa.array(np.asarray(plans.servo_joint_limit, bool)),
-        "accepted": pa.array(np.asarray(sample.accepted, bool)),
-    }
-    for k, v in sample.params.items():
-        v = np.asarray(v)
-        cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
-    if refined is not None:
-        rp = refined.plan
-        none = _no_path(rp.status)
-        touched = refined.moved | (status == Status.WAYPOINTS) | refined.rescued
-        cols["refined_status"] = pa.array(_status_names(rp.status), pa.string())
-        cols["refined_n_waypoints"] = pa.array(np.where(none, 0, np.asarray(rp.n_waypoints)).astype(np.int16))
-        cols["refined_min_margin_px"] = pa.array(np.where(none, np.nan, np.asarray(rp.min_margin, np.float64)).astype(np.float32))
-        cols["margin_ceiling_px"] = pa.array(np.where(touched, np.asarray(refined.ceiling_px, np.float64), np.nan)
-                                             .astype(np.float32))
-        cols["refine_dropped"] = pa.array(np.asarray(refined.dropped).astype(np.int16))
-    if certs is not None:
-        final = status if refined is None else np.asarray(refined.plan.status)
-        cols["certified"] = pa.array(np.asarray(certs.certified, bool))
-        cols["certified_lower_bound_px"] = pa.array(
-            np.where(_no_path(final), np.nan, np.asarray(certs.lower_bound_px, np.float64)).astype(np.float32))
-    if sweep is not None:
-        cols["sweep_index"] = pa.array(np.full(len(ids), value_index, np.int16))
-        cols[sweep.param] = pa.array(np.full(len(ids), sweep.values[value_index], np.float64))
-    return pa.table(cols)
-
-
 def _variant(models: studyconfig.Models, resolved: dict, sweep: Sweep | None, j: int | None):
     """Camera and PlanConfig for sweep value ``j`` (traced leaves only: no recompilation)."""
     cam, cfg = models.camera, models.plan
@@ -397,8 +293,9 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
                 if certify:
                     certs = certify_batch(models.robot, cam_j, smp.scenario, plans if refined is None else refined.plan,
                                           cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
-                table = _table(np.arange(lo, hi), plans, smp, cfg_j, sweep, j, refined, certs)
-                _write_parquet(out / RESULTS / unit_name(k, j), table)
+                swept = None if sweep is None else (j, sweep.param, sweep.values[j])
+                rows = table(np.arange(lo, hi), plans, smp, cfg_j, refined, certs, swept)
+                _write_parquet(out / RESULTS / unit_name(k, j), rows)
                 refresh()
                 bar.set_postfix_str("")
                 bar.update(hi - lo)
@@ -440,11 +337,11 @@ def _wait_for_manifest(out: Path, digest: str, chunk, timeout_s: float = 300.0) 
     raise StudyError(f"{out}: process 0 did not create {MANIFEST} within {timeout_s:.0f} s")
 
 
-def _write_parquet(path: Path, table) -> None:
+def _write_parquet(path: Path, rows) -> None:
     import pyarrow.parquet as pq
 
     def write(tmp):
-        pq.write_table(table, tmp, compression="zstd")
+        pq.write_table(rows, tmp, compression="zstd")
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
 
