@@ -16,33 +16,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 from harness import environment, measure, table, write_json  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
-from jaxvis.problem import scenario_from_configurations  # noqa: E402
-
-
-def random_scenarios(robot, n: int, seed: int = 0, dtype=jnp.float32):
-    """Start/goal configurations near each other, the cube 0.4 m in front of the start camera."""
-    rng = np.random.default_rng(seed)
-    lo, hi = np.asarray(robot.qlim).T
-    q0 = rng.uniform(lo * 0.6, hi * 0.6, size=(n, 6))
-    q1 = np.clip(q0 + rng.normal(0, 0.3, size=(n, 6)), lo, hi)
-    T_ee_cam = np.eye(4)
-    T_ee_cam[0, 3] = 0.05
-    T_cam_obj = np.eye(4)
-    T_cam_obj[2, 3] = 0.4
-    cube = np.asarray(jv.target.paper_cube())
-    r = robot.astype(jnp.float64) if jax.config.jax_enable_x64 else robot
-
-    def one(a, b):
-        T_base_obj = jv.fk(r, a) @ jnp.asarray(T_ee_cam) @ jnp.asarray(T_cam_obj)
-        return scenario_from_configurations(r, a, b, T_ee_cam, T_base_obj, cube)
-
-    sc = jax.vmap(one)(jnp.asarray(q0), jnp.asarray(q1))
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), sc)
+from jaxvis.bench import direct_scenarios  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -54,7 +31,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     robot = jv.robots.crs_a465()
     cam = jv.cameras.xc_hr70(focal_mm=3.0)
-    scs = random_scenarios(robot, args.scenarios)
+    scs = direct_scenarios(robot, args.scenarios)
     evaluate = jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))
     joint4 = ("linear", "quintic", "lspb", "sequential")
     cases = [
