@@ -5,8 +5,9 @@ machinevision-toolbox-python, pinned in ``pyproject.toml``). First a correctness
 subsample, in float64: FK of the Puma 560 (the toolbox's ``models.DH.Puma560``) and of the
 CRS-A465 (a ``DHRobot`` built from our DH table) to 1e-9, pixels of ``CentralCamera.
 project_point`` to 1e-6 and the image margin computed from them, the set of IK solutions of
-``Puma560.ikine_a`` over its 8 configuration strings, our quintic against ``jtraj``, and the
-free-camera servo's image path against ``IBVS`` (same gain x step, true depths) to a pixel.
+``Puma560.ikine_a`` over its 8 configuration strings (both ways, sizes equal), our quintic
+against ``jtraj``, and the free-camera servo's whole image path, start to convergence,
+against ``IBVS`` (same gain x step, true depths) to a pixel.
 Then timings at equal work on a subsample, and ratios to our rates of the same run:
 
 * visibility: ``fkine`` + hand-eye + ``project_point`` of the 8 vertices + numpy margin;
@@ -22,7 +23,6 @@ Then timings at equal work on a subsample, and ratios to our rates of the same r
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.metadata as md
 import time
 
@@ -31,10 +31,14 @@ import jax.numpy as jnp
 import numpy as np
 
 PINS = {"roboticstoolbox-python": "1.5.0", "spatialmath-python": "1.1.18", "machinevision-toolbox-python": "2.4.1"}
-CONFIGS = ("lun", "lud", "lfn", "lfd", "run", "rud", "rfn", "rfd")
+#: ``ikine_a`` configuration strings: left/right arm, elbow up/down, wrist no-flip/flip
+CONFIGS = ("lun", "luf", "ldn", "ldf", "run", "ruf", "rdn", "rdf")
 TOL = {"fk": 1e-9, "pixels": 1e-6, "margin": 1e-6, "ik": 1e-6, "quintic": 1e-9, "ibvs_px": 1.0}
-SUB = {"full": dict(gate=50, visibility=2000, ik=200, paths=20, servo=400, ibvs_steps=60),
-       "quick": dict(gate=10, visibility=200, ik=20, paths=3, servo=50, ibvs_steps=20)}
+SUB = {"full": dict(gate=50, visibility=2000, ik=200, paths=20, servo=400, ibvs_scenarios=3),
+       "quick": dict(gate=10, visibility=200, ik=20, paths=3, servo=50, ibvs_scenarios=1)}
+#: IBVS gate: gain x step of the whole-path comparison and of the coarser run that shows the
+#: difference is the integrator's (first order in gain x dt), steps to convergence at the finer
+IBVS_GAIN, IBVS_DT, IBVS_STEPS = 0.5, 0.005, 3000
 HAND_EYE_X_M = 0.05
 BORDER_PX = 10.0
 
@@ -145,36 +149,43 @@ def gate(mode: str = "quick", seed: int = 0) -> dict:
         m_err = max(m_err, abs(float(m) - _margin_np(uv_tb, W, H)))
     out["pixels"] = {"max_abs": px_err, "tol": TOL["pixels"], "ok": px_err <= TOL["pixels"]}
     out["margin"] = {"max_abs": m_err, "tol": TOL["margin"], "ok": m_err <= TOL["margin"]}
-    # IK: the set of reachable solutions, ours vs ikine_a over the 8 configuration strings
+    # IK: the set of solutions, ours (reachable branches) vs ikine_a over the 8 configuration strings
     pr = ours["puma560"]
     lo, hi = np.asarray(pr.qlim).T
-    worst = unverified = missing_from_ours = 0
-    distinct_tb, n_ours = [], []
+    worst, unmatched, sizes = 0.0, 0, []
     ik = jax.jit(lambda T: jv.ik(pr, T))
     d = lambda a, b: float(np.abs(_wrap(a - b)).max())
     for qi in rng.uniform(lo, hi, size=(n, 6)):
         T = puma.fkine(qi)
-        sols = [s.q for s in (puma.ikine_a(T, c) for c in CONFIGS) if s.success]
+        tb_set = _distinct([s.q for s in (puma.ikine_a(T, c) for c in CONFIGS) if s.success])
         sol = ik(jnp.asarray(T.A))
-        mine = np.asarray(sol.q)[np.asarray(sol.reachable)]
-        for s in sols:  # every toolbox solution is one of ours
-            e = min((d(s, b) for b in mine), default=np.inf)
-            worst = max(worst, e)
-            missing_from_ours += e > TOL["ik"]
-        # every one of ours reaches the pose by the toolbox's own FK (the toolbox's 8 strings may repeat one)
-        unverified += sum(float(np.abs(puma.fkine(b).A - T.A).max()) > TOL["fk"] for b in mine)
-        distinct_tb.append(len({tuple(np.round(_wrap(s), 6)) for s in sols}))
-        n_ours.append(len(mine))
-    out["ik_sets"] = {"max_abs": worst, "tol": TOL["ik"], "ok": missing_from_ours == 0 and unverified == 0,
-                      "toolbox_missing_from_ours": int(missing_from_ours), "ours_failing_toolbox_fk": int(unverified),
-                      "toolbox_distinct_mean": float(np.mean(distinct_tb)), "ours_reachable_mean": float(np.mean(n_ours))}
+        mine = _distinct(np.asarray(sol.q)[np.asarray(sol.reachable)])
+        # the same set: equal sizes and every member of each within tolerance of one of the other
+        for a, b in ((tb_set, mine), (mine, tb_set)):
+            for s in a:
+                e = min((d(s, x) for x in b), default=np.inf)
+                worst = max(worst, e)
+                unmatched += e > TOL["ik"]
+        unmatched += len(tb_set) != len(mine)
+        sizes.append((len(tb_set), len(mine)))
+    sizes = np.asarray(sizes)
+    out["ik_sets"] = {"max_abs": worst, "tol": TOL["ik"], "ok": unmatched == 0, "unmatched": int(unmatched),
+                      "toolbox_solutions_mean": float(sizes[:, 0].mean()), "ours_mean": float(sizes[:, 1].mean())}
     # quintic vs jtraj
     q0, q1 = rng.uniform(-2, 2, size=(2, 6))
     t = np.linspace(0.0, 1.0, 101)
     err = float(np.abs(rtb.jtraj(q0, q1, t).q - np.asarray(jv.interpolate("quintic", q0, q1, t))).max())
     out["quintic_vs_jtraj"] = {"max_abs": err, "tol": TOL["quintic"], "ok": err <= TOL["quintic"]}
-    out["ibvs"] = _gate_ibvs(tcam, SUB[mode]["ibvs_steps"])
+    out["ibvs"] = _gate_ibvs(tcam, SUB[mode]["ibvs_scenarios"])
     return out
+
+
+def _distinct(qs, decimals: int = 6) -> list:
+    """Joint vectors with duplicates (equal to ``decimals`` after wrapping) removed."""
+    seen = {}
+    for q in qs:
+        seen.setdefault(tuple(np.round(_wrap(q), decimals)), np.asarray(q))
+    return list(seen.values())
 
 
 def _ibvs(tcam, sc, gain_dt):
@@ -190,39 +201,36 @@ def _ibvs(tcam, sc, gain_dt):
     return ibvs
 
 
-def _gate_ibvs(tcam, steps: int) -> dict:
-    """Free-camera servo vs ``IBVS`` (true depths, lambda = gain x dt), worst pixel distances.
+def _gate_ibvs(tcam, scenarios: int) -> dict:
+    """Free-camera servo vs ``IBVS`` (true depths, ``lmbda`` = gain x dt): whole image paths.
 
-    ``one_step_px`` (gated): from each pose on the toolbox's path, our next image vs the
-    toolbox's. ``free_path_px`` (reported): both servos run freely from the same start; they
-    drift apart because ``IBVS`` integrates the twist to first order (``SE3.Delta``) where
-    jaxvis uses the exact exponential, ``free_path_px_by_step`` shows how fast.
+    Both servos run freely from the same start to convergence (``IBVS_STEPS``); the gate is the
+    worst pixel distance between the two image paths at gain x dt = ``IBVS_GAIN * IBVS_DT``.
+    They are the same control law; what separates them is the pose update, first order
+    (``SE3.Delta``) in ``IBVS`` where jaxvis uses the exact exponential, so the distance is
+    first order in the step: ``coarse_path_px`` at twice the step is reported, and
+    ``order`` (log2 of the ratio, about 1) shows it is the integrator and not the law.
     """
-    from spatialmath import SE3
-
     import jaxvis as jv
 
     robot, cam = jv.robots.crs_a465(), jv.cameras.xc_hr70(focal_mm=3.0)
-    cfg = jv.ServoConfig(steps=steps, tolerance_px=0.0)
-    servo = jax.jit(lambda sc: jv.servo_camera(cam, sc, cfg).uv)
-    one = jax.jit(lambda sc: jv.servo_camera(cam, sc, jv.ServoConfig(steps=1, tolerance_px=0.0)).uv[1])
-    scs = jv.scenarios.random(robot, cam, 3, seed=0)
-    one_step = 0.0
-    free = np.zeros(steps)
-    for i in range(3):
-        sc = jax.tree_util.tree_map(lambda x, i=i: x[i], scs)
-        ibvs = _ibvs(tcam, sc, float(cfg.gain) * float(cfg.dt))
-        poses = [ibvs.camera.pose]
-        for k in range(steps):
-            ibvs.step(k)
-            poses.append(ibvs.history[-1].pose)
-        tb = np.stack([h.p.T for h in ibvs.history])  # (steps, 8, 2)
-        free = np.maximum(free, np.linalg.norm(np.asarray(servo(sc))[:steps] - tb, axis=-1).max(axis=1))
-        for k in range(steps - 1):
-            start = dataclasses.replace(sc, T_cam_obj_initial=jnp.asarray(SE3(poses[k]).inv().A))
-            one_step = max(one_step, float(np.linalg.norm(np.asarray(one(start)) - tb[k + 1], axis=-1).max()))
-    return {"max_px": one_step, "tol": TOL["ibvs_px"], "ok": one_step <= TOL["ibvs_px"], "steps": steps,
-            "free_path_px": float(free.max()), "free_path_px_by_step": [round(float(x), 4) for x in free]}
+    scs = jv.scenarios.random(robot, cam, scenarios, seed=0)
+    worst = {}
+    for dt, steps in ((IBVS_DT, IBVS_STEPS), (2 * IBVS_DT, IBVS_STEPS // 2)):
+        cfg = jv.ServoConfig(gain=IBVS_GAIN, dt=dt, steps=steps, tolerance_px=0.0)
+        path = jax.jit(lambda sc, cfg=cfg: jv.servo_camera(cam, sc, cfg).uv[:-1])
+        worst[dt] = 0.0
+        for i in range(scenarios):
+            sc = jax.tree_util.tree_map(lambda x, i=i: x[i], scs)
+            ibvs = _ibvs(tcam, sc, IBVS_GAIN * dt)
+            for k in range(steps):
+                ibvs.step(k)
+            tb = np.stack([h.p.T for h in ibvs.history])  # (steps, 8, 2)
+            worst[dt] = max(worst[dt], float(np.linalg.norm(np.asarray(path(sc)) - tb, axis=-1).max()))
+    fine, coarse = worst[IBVS_DT], worst[2 * IBVS_DT]
+    return {"max_px": fine, "tol": TOL["ibvs_px"], "ok": fine <= TOL["ibvs_px"], "gain_dt": IBVS_GAIN * IBVS_DT,
+            "steps": IBVS_STEPS, "scenarios": scenarios, "coarse_path_px": coarse,
+            "order": float(np.log2(coarse / fine)) if fine > 0 else None}
 
 
 def _time(fn, reps: int = 3) -> float:

@@ -81,7 +81,9 @@ def test_cli_rejects_too_few_repeats(capsys):
 
 @pytest.mark.skipif(bench_peers.missing() is not None, reason="peers not installed (pip install -e '.[bench]')")
 def test_peer_gate_on_a_tiny_subsample(monkeypatch):
-    monkeypatch.setitem(bench_peers.SUB, "quick", dict(bench_peers.SUB["quick"], gate=2, ibvs_steps=3))
+    monkeypatch.setitem(bench_peers.SUB, "quick", dict(bench_peers.SUB["quick"], gate=2))
+    monkeypatch.setattr(bench_peers, "IBVS_STEPS", 40)
     g = bench_peers.gate("quick")
     assert all(v["ok"] for v in g.values()), g
+    assert g["ik_sets"]["unmatched"] == 0 and g["ik_sets"]["toolbox_solutions_mean"] == 8
     assert np.isfinite(g["fk_puma560"]["max_abs"])
