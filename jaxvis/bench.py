@@ -1,6 +1,6 @@
 """``jaxvis bench``: every workload, float32 and float64, scaling, flop counts and the peers, in one run.
 
-    jaxvis bench [--quick] [--json FILE] [--markdown FILE] [--repeats 5] [--no-peers]
+    jaxvis bench [--quick] [--json FILE] [--markdown FILE] [--repeats 5] [--no-peers] [--cpu-devices N]
 
 Each jitted workload is compiled first (``jit(f).lower(...).compile()``, timed apart), run
 once to warm up, then timed ``repeats`` times to completion (``block_until_ready``); the
@@ -14,8 +14,14 @@ call (compiling every stage) is reported apart, then ``repeats`` calls are timed
 * robot / camera servo: ``servo`` / ``servo_camera`` (never converging early) per step;
 * plan: ``plan_batch`` with the default ``PlanConfig``, and ``jit(plan)`` on one scenario.
 
-Scaling: each workload at batch sizes 1, 100, 10^4, 10^6 (float32), skipping a size whose
-predicted time per call exceeds the budget. Flop counts come from the code (``bench_flops``).
+Device layouts: the host is split into one XLA CPU device per core (as the other commands
+do; ``--cpu-devices``), and each jitted workload runs on one device and again sharded over
+all of them: XLA CPU splits a big fused loop over the cores itself, but not the small loops
+of a servo step, which only a device per core runs side by side. ``plan_batch`` runs on one
+device and on all (its blocks go round-robin). Targets and peer ratios take the faster layout
+and say which. Scaling: each workload at batch sizes 1, 100, 10^4, 10^6 (float32, one
+device), skipping a size whose predicted time per call exceeds the budget. ``--quick``: small
+sizes, one device, scaling at 1 and the main size. Flop counts come from the code (``bench_flops``).
 Peers (Robotics / Machine Vision Toolbox, ``pip install -e ".[bench]"``): ``bench_peers``.
 Nothing here assumes the CPU: the same run measures a GPU (``jax[cuda]``) as it is.
 """
@@ -23,7 +29,6 @@ Nothing here assumes the CPU: the same run measures a GPU (``jax[cuda]``) as it 
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import subprocess
 import sys
@@ -48,7 +53,8 @@ SIZES = {
     ("quick", "float32"): dict(visibility=10**5, ik=10**5, evaluation=100, robot_servo=1000, camera_servo=1000, plan=256),
     ("quick", "float64"): dict(visibility=10**5, ik=10**5, evaluation=100, robot_servo=500, camera_servo=500, plan=0),
 }
-SCALING = {"full": (1, 100, 10**4, 10**6), "quick": (1, 100, 10**4)}
+#: batch sizes of the scaling table; quick: 1 and the main size only (each new size compiles anew)
+SCALING = {"full": (1, 100, 10**4, 10**6), "quick": (1,)}
 SCALING_BUDGET_S = {"full": 20.0, "quick": 1.0}  # skip a size predicted to take longer per call
 SAMPLES = {"full": 256, "quick": 64}  # dense samples per path (evaluation)
 STEPS = {"full": 500, "quick": 100}  # servo steps
@@ -113,9 +119,10 @@ def measure(fn, *args, repeats: int = 5, compiled=None) -> dict:
             "max_s": float(t.max()), "repeats": repeats, "_compiled": compiled}
 
 
-def _shard(tree):
-    """Spread the leading (batch) axis over the local devices when it divides evenly."""
-    devs = jax.devices()
+def _shard(tree, devices: int = 1):
+    """Spread the leading (batch) axis over the first ``devices`` local devices when it
+    divides evenly; ``devices = 1`` leaves it on the default device."""
+    devs = jax.local_devices()[:devices]
     n = jax.tree_util.tree_leaves(tree)[0].shape[0]
     if len(devs) == 1 or n % len(devs):
         return tree
@@ -156,8 +163,9 @@ def direct_scenarios(robot, n: int, seed: int = 0, dtype=jnp.float32):
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), sc)
 
 
-def build(name: str, n: int, dtype, mode: str):
-    """``(fn, args, work)`` of workload ``name`` at batch ``n``: ``fn(*args)`` does ``work`` units."""
+def build(name: str, n: int, dtype, mode: str, devices: int = 1):
+    """``(fn, args, work)`` of workload ``name`` at batch ``n`` (sharded over ``devices``):
+    ``fn(*args)`` does ``work`` units."""
     import jaxvis as jv
     from jaxvis.servo import ServoConfig
 
@@ -165,7 +173,7 @@ def build(name: str, n: int, dtype, mode: str):
     rng = np.random.default_rng(0)
     lo, hi = np.asarray(robot.qlim).T
     if name in ("visibility", "ik"):
-        q = _shard(jnp.asarray(rng.uniform(lo, hi, size=(n, 6)), dtype))
+        q = _shard(jnp.asarray(rng.uniform(lo, hi, size=(n, 6)), dtype), devices)
         if name == "visibility":
             T_ee_cam = jnp.eye(4, dtype=dtype).at[0, 3].set(0.05)
             T_base_obj = jnp.eye(4, dtype=dtype).at[:3, 3].set(jnp.asarray([0.4, 0.0, 0.1], dtype))
@@ -180,12 +188,12 @@ def build(name: str, n: int, dtype, mode: str):
         return (lambda r, Ts: jax.vmap(jv.ik, in_axes=(None, 0))(r, Ts)), (robot, Ts), n
     if name == "evaluation":
         cfg = jv.PlanConfig(schemes=JOINT_SCHEMES, samples=SAMPLES[mode], max_frames=0)
-        sc = _shard(direct_scenarios(robot, n, dtype=dtype))
+        sc = _shard(direct_scenarios(robot, n, dtype=dtype), devices)
         fn = lambda r, c, s: jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))(r, c, s, cfg)
         return fn, (robot, cam, sc), n * 8 * len(JOINT_SCHEMES) * SAMPLES[mode]
     if name in ("robot_servo", "camera_servo"):
         cfg = ServoConfig(steps=STEPS[mode], tolerance_px=0.0)  # never converge early: full work per step
-        sc = _shard(jv.scenarios.random(robot, cam, n, seed=0))
+        sc = _shard(jv.scenarios.random(robot, cam, n, seed=0), devices)
         if name == "robot_servo":
             fn = lambda r, c, s: jax.vmap(lambda x: jv.servo(r, c, x, cfg))(s)
         else:
@@ -194,12 +202,13 @@ def build(name: str, n: int, dtype, mode: str):
     raise ValueError(f"unknown workload {name!r}")
 
 
-def run_jitted(name: str, n: int, dtype, mode: str, repeats: int, flops: bool = False) -> dict:
-    fn, args, work = build(name, n, dtype, mode)
+def run_jitted(name: str, n: int, dtype, mode: str, repeats: int, flops: bool = False, devices: int = 1) -> dict:
+    fn, args, work = build(name, n, dtype, mode, devices)
     m = measure(fn, *args, repeats=repeats)
     compiled = m.pop("_compiled")
-    row = {"workload": name, "dtype": jnp.dtype(dtype).name, "n": n, "work": work, "unit": UNITS[name],
-           "rate": work / m["median_s"], "rate_min": work / m["max_s"], "rate_max": work / m["min_s"], **m}
+    row = {"workload": name, "dtype": jnp.dtype(dtype).name, "n": n, "devices": devices, "work": work,
+           "unit": UNITS[name], "rate": work / m["median_s"], "rate_min": work / m["max_s"],
+           "rate_max": work / m["min_s"], **m}
     if flops:
         c = bench_flops.count_flops(fn, *args)
         xf = bench_flops.xla_flops(compiled)
@@ -210,23 +219,26 @@ def run_jitted(name: str, n: int, dtype, mode: str, repeats: int, flops: bool = 
     return row
 
 
-def run_plan(n: int, dtype, repeats: int, single: bool = True) -> dict:
+def run_plan(n: int, dtype, repeats: int, single: bool = True, devices: int = 1) -> dict:
+    """``plan_batch`` over the first ``devices`` local devices (its blocks go round-robin)."""
     import jaxvis as jv
     from jaxvis.planner import Status
 
     robot, cam = models(dtype)
     cfg = jv.PlanConfig()
     scs = jax.tree_util.tree_map(np.asarray, jv.scenarios.random(robot, cam, n, seed=1))
+    devs = jax.local_devices()[:devices]
     t0 = time.perf_counter()
-    plans = jv.plan_batch(robot, cam, scs, cfg)
+    plans = jv.plan_batch(robot, cam, scs, cfg, devices=devs)
     first_s = time.perf_counter() - t0
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        plans = jv.plan_batch(robot, cam, scs, cfg)
+        plans = jv.plan_batch(robot, cam, scs, cfg, devices=devs)
         times.append(time.perf_counter() - t0)
     t = np.asarray(times)
-    row = {"workload": "plan", "dtype": jnp.dtype(dtype).name, "n": n, "work": n, "unit": UNITS["plan"],
+    row = {"workload": "plan", "dtype": jnp.dtype(dtype).name, "n": n, "devices": devices, "work": n,
+           "unit": UNITS["plan"],
            "rate": n / float(np.median(t)), "rate_min": n / float(t.max()), "rate_max": n / float(t.min()),
            "median_s": float(np.median(t)), "min_s": float(t.min()), "max_s": float(t.max()), "repeats": repeats,
            "first_call_s": first_s, "compile_s": max(first_s - float(np.median(t)), 0.0),
@@ -239,21 +251,33 @@ def run_plan(n: int, dtype, repeats: int, single: bool = True) -> dict:
     return row
 
 
-def run_workload(name, n, dtype, mode, repeats, flops=False, single=True):
+def run_workload(name, n, dtype, mode, repeats, flops=False, single=True, devices=1):
     if name == "plan":
-        return run_plan(n, dtype, repeats, single=single)
-    return run_jitted(name, n, dtype, mode, repeats, flops=flops)
+        return run_plan(n, dtype, repeats, single=single, devices=devices)
+    return run_jitted(name, n, dtype, mode, repeats, flops=flops, devices=devices)
+
+
+def layouts(mode: str) -> tuple:
+    """Device counts each workload runs on: one device, and all local devices when there are
+    several (``jaxvis bench --cpu-devices``; the CLI's default is one per core). The quick mode
+    runs one device only, except ``plan_batch``, which always uses all (as users get it)."""
+    n = jax.local_device_count()
+    return (1,) if n == 1 or mode == "quick" else (1, n)
 
 
 def scaling(mode: str, repeats: int, main_rows: list, log=print) -> list:
-    """Each workload at the batch sizes of ``SCALING[mode]`` (float32), reusing the main-size rows."""
+    """Each workload at the batch sizes of ``SCALING[mode]`` (float32, one device; ``plan_batch``
+    on all), reusing the main-size rows."""
     rows = []
     for name in UNITS:
         prev = None  # (n, seconds per call) of the last size run
         # plan_batch pads to blocks of 256 scenarios: it costs per block, not per scenario
         cost = (lambda n: -(-n // 256)) if name == "plan" else (lambda n: n)
-        for n in SCALING[mode]:
-            done = [r for r in main_rows if r["workload"] == name and r["dtype"] == "float32" and r["n"] == n]
+        main_n = SIZES[(mode, "float32")][name]
+        for n in sorted(set(SCALING[mode]) | ({main_n} if mode == "quick" else set())):
+            devices = jax.local_device_count() if name == "plan" else 1
+            done = [r for r in main_rows if r["workload"] == name and r["dtype"] == "float32" and r["n"] == n
+                    and r["devices"] == devices]
             predicted = None if prev is None else prev[1] * cost(n) / cost(prev[0])
             if done:
                 r = done[0]
@@ -261,10 +285,10 @@ def scaling(mode: str, repeats: int, main_rows: list, log=print) -> list:
                 rows.append({"workload": name, "n": n, "skipped": f"predicted {predicted:.0f} s per call"})
                 continue
             else:
-                r = run_workload(name, n, jnp.float32, mode, repeats, single=False)
+                r = run_workload(name, n, jnp.float32, mode, repeats, single=False, devices=devices)
             prev, rate = (n, r["median_s"]), r["rate"]
-            rows.append({k: r[k] for k in ("workload", "n", "work", "rate", "rate_min", "rate_max", "median_s",
-                                           "compile_s")})
+            rows.append({k: r[k] for k in ("workload", "n", "devices", "work", "rate", "rate_min", "rate_max",
+                                           "median_s", "compile_s")})
             log(f"  scaling {name:<13} n={n:>8,}: {rate:.3g} {UNITS[name]}")
     return rows
 
@@ -283,12 +307,19 @@ def run(mode: str = "full", repeats: int = 5, peers: bool = True, log=print) -> 
             jax.config.update("jax_enable_x64", dt == "float64")
             for name in UNITS:
                 n = SIZES[(mode, dt)][name]
-                if not n:
-                    continue
-                r = run_workload(name, n, jnp.dtype(dt), mode, repeats, flops=name != "plan")
-                rows.append(r)
-                log(f"  {name:<13} {dt}  n={n:>8,}: {r['rate']:.3g} {r['unit']} "
-                    f"(min {r['rate_min']:.3g}, max {r['rate_max']:.3g}; compile {r['compile_s']:.1f} s)")
+                lays = (jax.local_device_count(),) if name == "plan" and mode == "quick" else layouts(mode)
+                for d in lays if n else ():
+                    # latency of one scenario: once, on one device; flops: counted once (per unit)
+                    r = run_workload(name, n, jnp.dtype(dt), mode, repeats, flops=name != "plan" and d == 1,
+                                     single=mode == "full" and d == 1, devices=d)
+                    if d > 1 and name != "plan":
+                        one = rows[-1]
+                        r.update({k: one[k] for k in ("flops_per_unit", "transcendentals_per_unit",
+                                                      "xla_flops_per_unit")})
+                        r["gflops"] = r["flops_per_unit"] * r["rate"] / 1e9
+                    rows.append(r)
+                    log(f"  {name:<13} {dt}  n={n:>8,} devices={d}: {r['rate']:.3g} {r['unit']} "
+                        f"(min {r['rate_min']:.3g}, max {r['rate_max']:.3g}; compile {r['compile_s']:.1f} s)")
         jax.config.update("jax_enable_x64", False)
         scale = scaling(mode, repeats, rows, log)
         peer = None
@@ -308,131 +339,44 @@ def run(mode: str = "full", repeats: int = 5, peers: bool = True, log=print) -> 
             "targets": targets(rows)}
 
 
+def best(rows: list, name: str, dtype: str):
+    """The fastest row of ``name`` in ``dtype`` over the device layouts (``None`` if not run)."""
+    r = [x for x in rows if x["workload"] == name and x["dtype"] == dtype]
+    return max(r, key=lambda x: x["rate"]) if r else None
+
+
 def targets(rows: list) -> list:
+    """Each float32 target against the best layout's rate, with that layout's device count."""
     out = []
     for name, goal in TARGETS.items():
-        r = [x for x in rows if x["workload"] == name and x["dtype"] == "float32"]
+        r = best(rows, name, "float32")
         if r:
-            out.append({"workload": name, "target": goal, "measured": r[0]["rate"], "met": r[0]["rate"] >= goal})
-    return out
-
-
-def _g(x, fmt=".3g"):
-    return "–" if x is None else format(x, fmt)
-
-
-def to_markdown(res: dict) -> str:
-    env = res["environment"]
-    L = [f"{env['device']} ({env['cpu']}, {env['cpu_count']} cores), jax {env['jax']}, jaxlib {env['jaxlib']}, "
-         f"numpy {env['numpy']}, python {env['python']}, git {env['git_revision']}, mode {res['mode']}; "
-         f"median of {res['config']['repeats']} (min–max in brackets), compile apart.", ""]
-    by = {(r["workload"], r["dtype"]): r for r in res["results"]}
-    L += ["| workload | unit | n | float32 | compile | float64 | compile |", "| --- | --- | --- | --- | --- | --- | --- |"]
-    for name, unit in UNITS.items():
-        a, b = by.get((name, "float32")), by.get((name, "float64"))
-        cell = lambda r: "–" if r is None else f"{r['rate']:.3g} ({r['rate_min']:.3g}–{r['rate_max']:.3g})"
-        comp = lambda r: "–" if r is None else f"{r['compile_s']:.1f} s"
-        ns = "/".join(f"{r['n']:,}" for r in (a, b) if r) or "–"
-        L.append(f"| {name} | {unit} | {ns} | {cell(a)} | {comp(a)} | {cell(b)} | {comp(b)} |")
-    p = by.get(("plan", "float32"))
-    if p and "single_latency_s" in p:
-        L += ["", f"plan: one scenario `jit(plan)` {p['single_latency_s'] * 1e3:.1f} ms (compile "
-              f"{p['single_compile_s']:.1f} s); status mix {p['status_mix']}"]
-    peak = env.get("cpu_peak")
-    L += ["", "| workload | dtype | flops/unit (jaxpr) | transcendentals/unit | XLA flops/unit | GFLOP/s | % of peak |",
-          "| --- | --- | --- | --- | --- | --- | --- |"]
-    for r in res["results"]:
-        if "gflops" in r:
-            frac = r.get("peak_fraction")
-            L.append(f"| {r['workload']} | {r['dtype']} | {r['flops_per_unit']:.0f} | {r['transcendentals_per_unit']:.0f} "
-                     f"| {_g(r['xla_flops_per_unit'], '.0f')} | {r['gflops']:.1f} | {_g(None if frac is None else 100 * frac, '.1f')} |")
-    if peak:
-        L += ["", f"Peak: {peak['formula']} = {peak['float32_gflops']:.0f} GFLOP/s float32, "
-              f"{peak['float64_gflops']:.0f} float64."]
-    sizes = sorted({r["n"] for r in res["scaling"]})
-    L += ["", "Scaling (float32, units/s; batch = configurations, poses or scenarios):", "",
-          "| workload | " + " | ".join(f"{n:,}" for n in sizes) + " |", "| --- |" + " --- |" * len(sizes)]
-    for name in UNITS:
-        cells = {r["n"]: ("skipped" if "skipped" in r else f"{r['rate']:.3g}") for r in res["scaling"] if r["workload"] == name}
-        L.append(f"| {name} | " + " | ".join(cells.get(n, "–") for n in sizes) + " |")
-    L += ["", "Targets (float32): " + "; ".join(
-        f"{t['workload']} {t['measured']:.3g} vs {t['target']:.3g} ({'met' if t['met'] else 'missed'})"
-        for t in res["targets"])]
-    if res.get("peers"):
-        from . import bench_peers
-
-        L += ["", bench_peers.to_markdown(res["peers"])]
-    return "\n".join(L) + "\n"
-
-
-def plot_scaling(res: dict, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for name in UNITS:
-        pts = [(r["n"], r["rate"]) for r in res["scaling"] if r["workload"] == name and "rate" in r]
-        if pts:
-            ax.plot(*zip(*pts), marker="o", label=f"{name} ({UNITS[name]})")
-    ax.set(xscale="log", yscale="log", xlabel="batch size", ylabel="throughput (units/s)",
-           title=f"jaxvis scaling, float32, {res['environment']['device']}")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def _clean(x):
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items() if not k.startswith("_")}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    return x
-
-
-def write(res: dict, json_path=None, markdown_path=None) -> list:
-    """Write the JSON, the markdown and the scaling PNG (next to the first of them); returns the paths."""
-    out = []
-    if json_path:
-        p = Path(json_path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(_clean(res), indent=2))
-        out.append(p)
-    if markdown_path:
-        p = Path(markdown_path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(to_markdown(res))
-        out.append(p)
-    if out:
-        png = out[0].with_name(out[0].stem + "_scaling.png")
-        plot_scaling(res, png)
-        out.append(png)
+            one = [x["rate"] for x in rows if x["workload"] == name and x["dtype"] == "float32" and x["devices"] == 1]
+            out.append({"workload": name, "target": goal, "measured": r["rate"], "devices": r["devices"],
+                        "one_device": one[0] if one else None, "met": r["rate"] >= goal})
     return out
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--quick", action="store_true", help="small sizes (about a minute or two)")
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes, one device, scaling at 1 and the main size (about two minutes)")
     p.add_argument("--json", default=None, help="write the results as JSON here (and the scaling PNG beside it)")
     p.add_argument("--markdown", default=None, help="write the tables as markdown here")
     p.add_argument("--repeats", type=int, default=5, help="timed repeats per workload (default 5, at least 5)")
     p.add_argument("--no-peers", action="store_true", help="skip the Robotics / Machine Vision Toolbox comparison")
-    p.add_argument("--cpu-devices", type=int, default=1, help="XLA CPU devices to split the host into (default 1)")
+    p.add_argument("--cpu-devices", type=int, default=None,
+                   help="XLA CPU devices to split the host into (default: one per core, as the other commands)")
 
 
 def main_args(args) -> int:
     if args.repeats < 5:
         raise ValueError("--repeats: at least 5")
-    from . import devices
+    from . import bench_report, devices
 
-    devices.split_cpu(args.cpu_devices)
+    devices.split_cpu(args.cpu_devices or devices.default_count())
     res = run("quick" if args.quick else "full", args.repeats, peers=not args.no_peers)
-    print(to_markdown(res))
-    for p in write(res, args.json, args.markdown):
+    print(bench_report.to_markdown(res))
+    for p in bench_report.write(res, args.json, args.markdown):
         print(f"wrote {p}")
     return 0
 

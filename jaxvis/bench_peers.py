@@ -351,7 +351,10 @@ def run(rows: list, mode: str = "quick", log=print) -> dict:
         log("peers: the correctness gate failed; no timings")
         return res
     res["timings"] = t = timings(mode)
-    ours = {(r["workload"], r["dtype"]): r["rate"] for r in rows}
+    from .bench import best
+
+    ours = {(n, dt): best(rows, n, dt) for n in t for dt in ("float32", "float64")}
+    ours = {k: (None if r is None else r["rate"]) for k, r in ours.items()}
     ik_puma = _our_ik_puma()
     res["ratios"] = {}
     for name, v in t.items():

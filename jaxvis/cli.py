@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 import numpy as np
+
+from .devices import MAX_DEFAULT_DEVICES
 
 
 def _example(args) -> int:
@@ -72,8 +73,6 @@ def _example(args) -> int:
     return 0
 
 
-MAX_DEFAULT_DEVICES = 4
-
 
 def _start_jax(args) -> None:
     """Devices first (before any JAX computation), then the optional multi-process runtime."""
@@ -81,10 +80,7 @@ def _start_jax(args) -> None:
 
     import jaxvis as jv
 
-    # One device per core, but at most MAX_DEFAULT_DEVICES: every device compiles its own copy of
-    # the planner (that is what keeps results bitwise independent of the device count), so on a
-    # many-core host the first chunk would otherwise spend minutes compiling.
-    jv.devices.split_cpu(args.cpu_devices or min(os.cpu_count() or 1, MAX_DEFAULT_DEVICES))
+    jv.devices.split_cpu(args.cpu_devices or jv.devices.default_count())
     if args.num_processes > 1 or args.coordinator:
         if not args.coordinator or args.process_id is None:
             raise ValueError("multi-process: give --coordinator HOST:PORT, --num-processes N and --process-id I")

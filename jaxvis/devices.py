@@ -15,6 +15,16 @@ import os
 
 import jax
 
+#: Default device count: one per core, at most this many: every device compiles its own copy
+#: of a program (that keeps results bitwise independent of the device count), so on a
+#: many-core host a first call would otherwise spend minutes compiling.
+MAX_DEFAULT_DEVICES = 4
+
+
+def default_count() -> int:
+    """The CLI's default CPU device count: one per core, at most ``MAX_DEFAULT_DEVICES``."""
+    return min(os.cpu_count() or 1, MAX_DEFAULT_DEVICES)
+
 
 def split_cpu(n: int | None = None) -> int:
     """Expose ``n`` CPU devices (default: one per core, ``os.cpu_count()``); returns ``n``.

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxvis import bench, bench_flops, bench_peers
+from jaxvis import bench, bench_flops, bench_peers, bench_report
 from jaxvis.cli import main as cli_main
 
 
@@ -44,7 +44,7 @@ def test_measure_reports_compile_apart_and_repeats():
 
 def _fake_result():
     env = bench.environment()
-    rows = [{"workload": "visibility", "dtype": dt, "n": 10, "work": 10, "unit": bench.UNITS["visibility"],
+    rows = [{"workload": "visibility", "dtype": dt, "n": 10, "devices": 1, "work": 10, "unit": bench.UNITS["visibility"],
              "rate": r, "rate_min": r / 2, "rate_max": r * 2, "median_s": 10 / r, "min_s": 5 / r, "max_s": 20 / r,
              "compile_s": 0.5, "repeats": 5, "flops_per_unit": 1000.0, "transcendentals_per_unit": 12.0,
              "xla_flops_per_unit": None, "gflops": r * 1e-6, "peak_fraction": 0.1}
@@ -58,10 +58,10 @@ def _fake_result():
 
 def test_markdown_and_files(tmp_path):
     res = _fake_result()
-    md = bench.to_markdown(res)
-    assert "| visibility | configurations/s | 10/10 | 1e+08 (5e+07–2e+08) | 0.5 s | 2e+07" in md
-    assert "skipped" in md and "visibility 1e+08 vs 5e+07 (met)" in md and 'pip install -e ".[bench]"' in md
-    paths = bench.write(res, tmp_path / "b.json", tmp_path / "b.md")
+    md = bench_report.to_markdown(res)
+    assert "| visibility | configurations/s | 1 | 10/10 | 1e+08 (5e+07–2e+08) | 0.5 s | 2e+07" in md
+    assert "skipped" in md and "visibility 1e+08 on 1 device(s) vs 5e+07 (met)" in md and 'pip install -e ".[bench]"' in md
+    paths = bench_report.write(res, tmp_path / "b.json", tmp_path / "b.md")
     assert [p.name for p in paths] == ["b.json", "b.md", "b_scaling.png"]
     assert json.loads(paths[0].read_text())["results"][0]["rate"] == 1e8
     assert paths[2].stat().st_size > 1000
