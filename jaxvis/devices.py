@@ -4,8 +4,9 @@ XLA CPU parallelizes a single device's loops only partly (each small fused loop 
 over the threads and synchronized, which costs more than it gains at jaxvis's loop sizes);
 ``plan_batch`` and the studies spread blocks of scenarios over all local devices, so splitting
 the host into one device per core lets each core run its own share without that traffic.
-On this project's 2-core benchmark machine that took the robot servo from 3.4 M to 5.4 M
-scenario-steps/s (benchmarks/bench_servo.py). GPUs are unaffected (the setting only concerns
+On this project's 2-core benchmark machine that takes the robot servo from 3.0 M to 5.9 M
+scenario-steps/s (``jaxvis bench`` runs every workload both ways; the big single loops of
+visibility and IK are faster on one device). GPUs are unaffected (the setting only concerns
 the CPU platform).
 """
 
