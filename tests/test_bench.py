@@ -87,3 +87,21 @@ def test_peer_gate_on_a_tiny_subsample(monkeypatch):
     assert all(v["ok"] for v in g.values()), g
     assert g["ik_sets"]["unmatched"] == 0 and g["ik_sets"]["toolbox_solutions_mean"] == 8
     assert np.isfinite(g["fk_puma560"]["max_abs"])
+
+
+def test_targets_take_the_faster_layout_and_name_it():
+    row = lambda d, r: {"workload": "robot_servo", "dtype": "float32", "devices": d, "rate": r}
+    rows = [row(1, 3e6), row(2, 6e6), {**row(2, 9e9), "dtype": "float64"}]
+    assert bench.best(rows, "robot_servo", "float32")["devices"] == 2
+    assert bench.best(rows, "ik", "float32") is None
+    (t,) = bench.targets(rows)
+    assert (t["measured"], t["devices"], t["one_device"], t["met"]) == (6e6, 2, 3e6, True)
+    assert bench.layouts("quick") == (1,)
+    assert bench.layouts("full") == ((1,) if jax.local_device_count() == 1 else (1, jax.local_device_count()))
+
+
+def test_a_real_workload_row_counts_its_work():
+    r = bench.run_jitted("visibility", 16, jnp.float64, "quick", 5, flops=True)
+    assert (r["n"], r["work"], r["devices"], r["dtype"]) == (16, 16, 1, "float64")
+    assert r["rate"] == pytest.approx(16 / r["median_s"]) and r["rate_min"] <= r["rate"] <= r["rate_max"]
+    assert 400 < r["flops_per_unit"] < 1000  # FK + hand-eye + 8 projections + margin: hundreds, not thousands
