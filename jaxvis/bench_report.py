@@ -56,7 +56,8 @@ def to_markdown(res: dict) -> str:
     for name in UNITS:
         cells = {r["n"]: ("skipped" if "skipped" in r else f"{r['rate']:.3g}") for r in res["scaling"] if r["workload"] == name}
         L.append(f"| {name} | " + " | ".join(cells.get(n, "–") for n in sizes) + " |")
-    L += ["", "Targets (float32): " + "; ".join(
+    quick = " (quick mode: small batches, one device; the targets are for the full run)" if res["mode"] == "quick" else ""
+    L += ["", f"Targets (float32){quick}: " + "; ".join(
         f"{t['workload']} {t['measured']:.3g} on {t.get('devices', 1)} device(s) vs {t['target']:.3g} "
         f"({'met' if t['met'] else 'missed'})"
         for t in res["targets"])]

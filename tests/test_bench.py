@@ -60,7 +60,7 @@ def test_markdown_and_files(tmp_path):
     res = _fake_result()
     md = bench_report.to_markdown(res)
     assert "| visibility | configurations/s | 1 | 10/10 | 1e+08 (5e+07–2e+08) | 0.5 s | 2e+07" in md
-    assert "skipped" in md and "visibility 1e+08 on 1 device(s) vs 5e+07 (met)" in md and 'pip install -e ".[bench]"' in md
+    assert "skipped" in md and "visibility 1e+08 on 1 device(s) vs 5e+07 (met)" in md and "(quick mode:" in md and 'pip install -e ".[bench]"' in md
     paths = bench_report.write(res, tmp_path / "b.json", tmp_path / "b.md")
     assert [p.name for p in paths] == ["b.json", "b.md", "b_scaling.png"]
     assert json.loads(paths[0].read_text())["results"][0]["rate"] == 1e8
