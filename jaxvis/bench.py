@@ -28,7 +28,6 @@ Nothing here assumes the CPU: the same run measures a GPU (``jax[cuda]``) as it 
 
 from __future__ import annotations
 
-import argparse
 import platform
 import subprocess
 import sys
@@ -371,9 +370,11 @@ def add_arguments(p) -> None:
 def main_args(args) -> int:
     if args.repeats < 5:
         raise ValueError("--repeats: at least 5")
+    if args.cpu_devices is not None and args.cpu_devices < 1:
+        raise ValueError(f"--cpu-devices: at least 1, got {args.cpu_devices}")
     from . import bench_report, devices
 
-    devices.split_cpu(args.cpu_devices or devices.default_count())
+    devices.split_cpu(devices.default_count() if args.cpu_devices is None else args.cpu_devices)
     res = run("quick" if args.quick else "full", args.repeats, peers=not args.no_peers)
     print(bench_report.to_markdown(res))
     for p in bench_report.write(res, args.json, args.markdown):
@@ -382,9 +383,11 @@ def main_args(args) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="jaxvis bench", description=__doc__.split("\n\n")[0])
-    add_arguments(ap)
-    return main_args(ap.parse_args(argv))
+    """``jaxvis bench`` (what ``python -m benchmarks`` and ``benchmarks/run.py`` call): the CLI's
+    parsing and error handling (bad input: a message and exit status 2, no traceback)."""
+    from .cli import main as cli_main
+
+    return cli_main(["bench", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -80,7 +80,9 @@ def _start_jax(args) -> None:
 
     import jaxvis as jv
 
-    jv.devices.split_cpu(args.cpu_devices or jv.devices.default_count())
+    if args.cpu_devices is not None and args.cpu_devices < 1:
+        raise ValueError(f"--cpu-devices: at least 1, got {args.cpu_devices}")
+    jv.devices.split_cpu(jv.devices.default_count() if args.cpu_devices is None else args.cpu_devices)
     if args.num_processes > 1 or args.coordinator:
         if not args.coordinator or args.process_id is None:
             raise ValueError("multi-process: give --coordinator HOST:PORT, --num-processes N and --process-id I")
