@@ -102,20 +102,30 @@ def environment() -> dict:
     }
 
 
-def measure(fn, *args, repeats: int = 5, compiled=None) -> dict:
-    """Compile (timed apart), warm up once, then time ``repeats`` calls to completion."""
-    t0 = time.perf_counter()
-    compiled = compiled or jax.jit(fn).lower(*args).compile()
-    compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(*args))
+def repeat(call, repeats: int) -> dict:
+    """Time ``repeats`` calls of ``call()`` (which must return only when done): median, min, max."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
+        call()
         times.append(time.perf_counter() - t0)
     t = np.asarray(times)
-    return {"compile_s": compile_s, "median_s": float(np.median(t)), "min_s": float(t.min()),
-            "max_s": float(t.max()), "repeats": repeats, "_compiled": compiled}
+    return {"median_s": float(np.median(t)), "min_s": float(t.min()), "max_s": float(t.max()), "repeats": repeats}
+
+
+def measure(fn, *args, repeats: int = 5) -> dict:
+    """Compile (timed apart), warm up once, then time ``repeats`` calls to completion."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    call = lambda: jax.block_until_ready(compiled(*args))
+    call()
+    return {"compile_s": compile_s, **repeat(call, repeats), "_compiled": compiled}
+
+
+def _rates(work: float, m: dict) -> dict:
+    """Units/s at the median, slowest and fastest repeat of timings ``m``."""
+    return {"rate": work / m["median_s"], "rate_min": work / m["max_s"], "rate_max": work / m["min_s"]}
 
 
 def _shard(tree, devices: int = 1):
@@ -206,8 +216,7 @@ def run_jitted(name: str, n: int, dtype, mode: str, repeats: int, flops: bool = 
     m = measure(fn, *args, repeats=repeats)
     compiled = m.pop("_compiled")
     row = {"workload": name, "dtype": jnp.dtype(dtype).name, "n": n, "devices": devices, "work": work,
-           "unit": UNITS[name], "rate": work / m["median_s"], "rate_min": work / m["max_s"],
-           "rate_max": work / m["min_s"], **m}
+           "unit": UNITS[name], **_rates(work, m), **m}
     if flops:
         c = bench_flops.count_flops(fn, *args)
         xf = bench_flops.xla_flops(compiled)
@@ -230,17 +239,10 @@ def run_plan(n: int, dtype, repeats: int, single: bool = True, devices: int = 1)
     t0 = time.perf_counter()
     plans = jv.plan_batch(robot, cam, scs, cfg, devices=devs)
     first_s = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        plans = jv.plan_batch(robot, cam, scs, cfg, devices=devs)
-        times.append(time.perf_counter() - t0)
-    t = np.asarray(times)
+    m = repeat(lambda: jv.plan_batch(robot, cam, scs, cfg, devices=devs), repeats)  # numpy out: done on return
     row = {"workload": "plan", "dtype": jnp.dtype(dtype).name, "n": n, "devices": devices, "work": n,
-           "unit": UNITS["plan"],
-           "rate": n / float(np.median(t)), "rate_min": n / float(t.max()), "rate_max": n / float(t.min()),
-           "median_s": float(np.median(t)), "min_s": float(t.min()), "max_s": float(t.max()), "repeats": repeats,
-           "first_call_s": first_s, "compile_s": max(first_s - float(np.median(t)), 0.0),
+           "unit": UNITS["plan"], **_rates(n, m), **m,
+           "first_call_s": first_s, "compile_s": max(first_s - m["median_s"], 0.0),
            "status_mix": {Status(i).name: int((plans.status == i).sum()) for i in range(len(Status))}}
     if single:
         one = jax.tree_util.tree_map(lambda x: jnp.asarray(x[0]), scs)

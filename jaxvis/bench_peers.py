@@ -24,7 +24,6 @@ Then timings at equal work on a subsample, and ratios to our rates of the same r
 from __future__ import annotations
 
 import importlib.metadata as md
-import time
 
 import jax
 import jax.numpy as jnp
@@ -235,13 +234,10 @@ def _gate_ibvs(tcam, scenarios: int) -> dict:
 
 def _time(fn, reps: int = 3) -> float:
     """Median seconds of ``reps`` calls after one warm-up call."""
+    from .bench import repeat
+
     fn()
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+    return repeat(fn, reps)["median_s"]
 
 
 def timings(mode: str = "quick", seed: int = 1) -> dict:
