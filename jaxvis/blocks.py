@@ -62,6 +62,20 @@ def _in_dtype(tree, dt):
     return jax.tree_util.tree_map(one, tree)
 
 
+_BUILT: dict = {}
+
+
+def built_once(key, build):
+    """``build()`` the first time ``key`` is asked for, the same object after. The jitted batch
+    programs (``plan_batch``, ``refine_batch``, ``certify_batch``) are keyed by the tree
+    structure of their static settings, so repeated calls, and sweeps of traced numbers, reuse
+    the functions and so their executables."""
+    hit = _BUILT.get(key)
+    if hit is None:
+        hit = _BUILT[key] = build()
+    return hit
+
+
 class Pool:
     """One host thread per device, each issuing that device's calls, so the first call's
     compilation (one per device) runs in parallel too; the calls return at once (async

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import interp, se3
-from .blocks import Pool, block_size, local_devices
+from .blocks import Pool, block_size, built_once, local_devices
 from .camera import Camera, margin_px
 from .direct import _progress, _segment
 from .problem import PlanConfig, validate
@@ -182,17 +182,14 @@ def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, bud
     return c, has_path & jnp.all(c.certified) & (plan.n_waypoints + 1 <= S)
 
 
-_COMPILED: dict = {}
-
-
 def _batch_fn(robot, cam, cfg, segments, budget, split):
-    key = (jax.tree_util.tree_structure((robot, cam, cfg)), segments, budget, split)
-    if key not in _COMPILED:
+    def build():
         def one(robot, cam, sc, cfg, plan):  # the argument order of blocks.Pool's calls
             return certify_plan(robot, cam, sc, plan, cfg, budget, split, segments)
 
-        _COMPILED[key] = jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, 0)))
-    return _COMPILED[key]
+        return jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, 0)))
+
+    return built_once(("certify", jax.tree_util.tree_structure((robot, cam, cfg)), segments, budget, split), build)
 
 
 class PlanCertificates(NamedTuple):

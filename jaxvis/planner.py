@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .blocks import Pool, block_size, concat, local_devices, pad, take
+from .blocks import Pool, block_size, built_once, concat, local_devices, pad, take
 from .camera import Camera
 from .direct import DirectResult, _joint_path_report, _segment, evaluate_direct
 from .problem import PlanConfig, Scenario, validate
@@ -191,37 +191,34 @@ def _assemble(robot, cam, scenario, cfg, direct, res, wp, b_end, q_nodes, count,
 # --------------------------------------------------------------------------- host edge
 
 
-_COMPILED: dict = {}
-
-
 def _stage_fns(robot, cam, cfg):
     # The tree structure carries the static fields (shapes, schemes); traced numbers are
     # jit arguments, so sweeping them reuses these functions and their executables.
-    key = jax.tree_util.tree_structure((robot, cam, cfg))
-    hit = _COMPILED.get(key)
-    if hit is None:
-        direct_fn = jax.jit(jax.vmap(evaluate_direct, in_axes=(None, None, 0, None)))
+    return built_once(("plan", jax.tree_util.tree_structure((robot, cam, cfg))), _build_stage_fns)
 
-        def full(robot, cam, sc, cfg, direct):
-            stage = _waypoint_stage(robot, cam, sc, cfg, direct)
-            return _assemble(robot, cam, sc, cfg, direct, *stage)
 
-        def direct_only(robot, cam, sc, cfg, direct):
-            # The servo is not run: a plan from the direct stage (or a failure status).
-            n = sc.q_initial.shape[0]
-            f = jnp.asarray(False)
-            dummy = _NoServo(f, f, f, f, f, f, jnp.int32(0))
-            C = 2**cfg.max_depth + 1
-            wp = _NoWaypoints(f)
-            nodes = jnp.broadcast_to(sc.q_initial, (C, n))
-            return _assemble(robot, cam, sc, cfg, direct, dummy, wp, jnp.int32(0), nodes, jnp.int32(2),
-                             jnp.full((C - 1,), jnp.inf, sc.q_initial.dtype), jnp.zeros((), sc.q_initial.dtype),
-                             jnp.zeros((), sc.q_initial.dtype))
+def _build_stage_fns():
+    direct_fn = jax.jit(jax.vmap(evaluate_direct, in_axes=(None, None, 0, None)))
 
-        full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0)))
-        direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0)))
-        hit = _COMPILED[key] = (direct_fn, full_fn, direct_plan_fn)
-    return hit
+    def full(robot, cam, sc, cfg, direct):
+        stage = _waypoint_stage(robot, cam, sc, cfg, direct)
+        return _assemble(robot, cam, sc, cfg, direct, *stage)
+
+    def direct_only(robot, cam, sc, cfg, direct):
+        # The servo is not run: a plan from the direct stage (or a failure status).
+        n = sc.q_initial.shape[0]
+        f = jnp.asarray(False)
+        dummy = _NoServo(f, f, f, f, f, f, jnp.int32(0))
+        C = 2**cfg.max_depth + 1
+        wp = _NoWaypoints(f)
+        nodes = jnp.broadcast_to(sc.q_initial, (C, n))
+        return _assemble(robot, cam, sc, cfg, direct, dummy, wp, jnp.int32(0), nodes, jnp.int32(2),
+                         jnp.full((C - 1,), jnp.inf, sc.q_initial.dtype), jnp.zeros((), sc.q_initial.dtype),
+                         jnp.zeros((), sc.q_initial.dtype))
+
+    full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0)))
+    direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0)))
+    return direct_fn, full_fn, direct_plan_fn
 
 
 class _NoWaypoints(NamedTuple):

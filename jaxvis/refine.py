@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .blocks import Pool, block_size, concat, local_devices
+from .blocks import Pool, block_size, built_once, concat, local_devices
 from .camera import Camera
 from .direct import _joint_path_report, _progress, _segment
 from .planner import Plan, Status
@@ -213,17 +213,13 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
                    take_new & rescuing)
 
 
-_COMPILED: dict = {}
+def _one(robot, cam, sc, cfg, plan, rcfg):  # the argument order of blocks.Pool's calls
+    return refine_plan(robot, cam, sc, plan, cfg, rcfg)
 
 
 def _batch_fn(robot, cam, cfg, rcfg):
-    key = jax.tree_util.tree_structure((robot, cam, cfg, rcfg))
-    if key not in _COMPILED:
-        def one(robot, cam, sc, cfg, plan, rcfg):  # the argument order of blocks.Pool's calls
-            return refine_plan(robot, cam, sc, plan, cfg, rcfg)
-
-        _COMPILED[key] = jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, 0, None)))
-    return _COMPILED[key]
+    return built_once(("refine", jax.tree_util.tree_structure((robot, cam, cfg, rcfg))),
+                      lambda: jax.jit(jax.vmap(_one, in_axes=(None, None, 0, None, 0, None))))
 
 
 def refine_batch(robot: Robot, cam: Camera, scenarios: Scenario, plans: Plan, cfg: PlanConfig,
