@@ -26,8 +26,14 @@ from jaxvis.motion.segment import Segment
 from jaxvis.planning.direct import DirectResult, PathReport, evaluate_direct
 from jaxvis.planning.ibvs import CameraServoResult, ServoConfig, ServoResult, servo, servo_camera
 from jaxvis.planning.planner import Plan, plan
-from jaxvis.planning.problem import PlanConfig, Scenario, scenario_from_configurations, validate
-from jaxvis.planning.status import Status
+from jaxvis.planning.problem import (
+    PlanConfig,
+    RoadmapConfig,
+    Scenario,
+    scenario_from_configurations,
+    validate,
+)
+from jaxvis.planning.status import Method, Status
 from jaxvis.studies import scenarios
 from jaxvis.vision import cameras, target
 from jaxvis.vision.camera import Camera, image_margin, interaction_matrix, normalize, project
@@ -48,7 +54,9 @@ __all__ = [
     "PathReport",
     "Plan",
     "PlanCertificates",
+    "Method",
     "PlanConfig",
+    "RoadmapConfig",
     "RefineConfig",
     "Refined",
     "Robot",

@@ -24,7 +24,7 @@ original plan's margin, so fewer configurations for the controller and still no 
 margin than before; or with any margin >= 0, for the fewest waypoints).
 
 Only ``WAYPOINTS`` plans change (one whose waypoints are all dropped becomes ``DIRECT``);
-with ``rescue``, ``WAYPOINTS_EXHAUSTED`` plans are tried too (waypoints projected onto the
+with ``rescue``, ``WAYPOINTS_EXHAUSTED`` plans (and ``NO_PATH_FOUND`` ones that the paper's method left so) are tried too (waypoints projected onto the
 limits first) and become ``WAYPOINTS`` when every segment passes. Direct plans and plans
 without a path come back as they were. Everything has fixed shapes, so ``vmap`` batches it
 and ``jaxvis.refine_batch`` runs blocks of plans on every device with one compiled program.
@@ -46,7 +46,7 @@ from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import segment, segment_report
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
-from jaxvis.planning.status import Status
+from jaxvis.planning.status import Method, Status, failing_waypoints
 from jaxvis.planning.waypoints import compact
 from jaxvis.vision.camera import Camera
 from jaxvis.vision.visibility import margins_at, min_margin_at, prepare_view
@@ -122,7 +122,7 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
     C = nodes.shape[0]
     is_wp = plan.status == Status.WAYPOINTS
     # A plan whose waypoint search ran out of depth may still be repaired by moving its waypoints.
-    rescuing = rcfg.rescue & (plan.status == Status.WAYPOINTS_EXHAUSTED)
+    rescuing = rcfg.rescue & failing_waypoints(plan.status, plan.paper_status)
     n_int = jnp.where(is_wp | rescuing, plan.n_waypoints, 0)
     used = jnp.arange(C - 1) < n_int + 1
     movable = ((jnp.arange(C) >= 1) & (jnp.arange(C) <= n_int))[:, None]
@@ -197,6 +197,7 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
         status=jnp.where(take_new, jnp.where((n_new > 0) | (scheme != cfg.schemes[0]), Status.WAYPOINTS,
                                              Status.DIRECT), plan.status).astype(plan.status.dtype),
         scheme=jnp.where(take_new, 0, plan.scheme).astype(plan.scheme.dtype),
+        method=jnp.where(take_new & rescuing, Method.WAYPOINTS, plan.method).astype(plan.method.dtype),
         waypoints=jnp.where(take_new, kept, nodes),
         n_waypoints=jnp.where(take_new, n_new, plan.n_waypoints),
         segment_margin=jnp.where(take_new, seg_margin, plan.segment_margin),

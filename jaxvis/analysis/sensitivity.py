@@ -36,7 +36,7 @@ from jaxvis.motion.profiles import dense_s
 from jaxvis.planning.direct import segment
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
-from jaxvis.planning.status import Status
+from jaxvis.planning.status import Status, failing_waypoints
 from jaxvis.vision.camera import Camera
 from jaxvis.vision.visibility import min_margin_at, prepare_view
 
@@ -100,7 +100,7 @@ def executed_joints(robot: Robot, plan: Plan, cfg: PlanConfig) -> np.ndarray:
     """The commanded joint trajectory ``(S, n)`` of a plan: ``cfg.samples`` dense samples per
     used segment with the plan's scheme and the nominal model (what the controller executes)."""
     st = int(plan.status)
-    if st not in (Status.DIRECT, Status.WAYPOINTS, Status.WAYPOINTS_EXHAUSTED):
+    if st not in (Status.DIRECT, Status.WAYPOINTS) and not failing_waypoints(st, int(plan.paper_status)):
         raise ValueError(f"sensitivity: the plan has no path (status {Status(st).name})")
     wp = np.asarray(plan.waypoints)
     used = int(plan.n_waypoints) + 1

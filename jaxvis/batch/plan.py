@@ -3,6 +3,8 @@
 The direct stage runs on every scenario; only those it leaves without a plan (ends visible, a
 valid IK branch, no visible direct move) queue up for the servo and waypoint stage, which
 then runs on full blocks of that queue, so it costs in proportion to the scenarios that need it.
+Where the paper's method gives up, branch-aware waypoints run on what is left, then the
+roadmap on what they leave (``PlanConfig.roadmap``), each on full blocks again.
 """
 
 from __future__ import annotations
@@ -10,13 +12,17 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from jaxvis.batch.pool import Pool, built_once, concat, local_devices, pad, prepare, take
+from jaxvis.batch.pool import BLOCK, Pool, built_once, concat, local_devices, pad, prepare, take
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import evaluate_direct
-from jaxvis.planning.planner import Plan, WaypointStage, assemble, waypoint_stage
+from jaxvis.planning.planner import Plan, WaypointStage, assemble, rescue, waypoint_stage
 from jaxvis.planning.problem import PlanConfig, Scenario
-from jaxvis.planning.status import Status
+from jaxvis.planning.roadmap import branch_waypoints, roadmap
+from jaxvis.planning.status import RESCUABLE, Method, Status
 from jaxvis.vision.camera import Camera
+
+#: Tasks per call of the completion stages (branch waypoints, roadmap), whatever ``chunk``.
+COMPLETION_BLOCK = BLOCK
 
 
 def _stage_fns(robot, cam, cfg):
@@ -27,7 +33,13 @@ def _stage_fns(robot, cam, cfg):
 
 def _build_stage_fns():
     def full(robot, cam, sc, cfg, direct):
-        return assemble(robot, cam, sc, cfg, direct, waypoint_stage(robot, cam, sc, cfg, direct))
+        stage = waypoint_stage(robot, cam, sc, cfg, direct)
+        return assemble(robot, cam, sc, cfg, direct, stage), stage.servo.q, stage.servo.steps_used
+
+    def completion(stage_fn, method):
+        def fn(robot, cam, sc, cfg, direct, p, servo_q, steps):
+            return rescue(p, stage_fn(robot, cam, sc, cfg, direct, servo_q, steps), direct, method)
+        return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, None, 0, 0, 0, 0)))
 
     def direct_only(robot, cam, sc, cfg, direct):
         # The servo is not run: a plan from the direct stage (or a failure status).
@@ -36,7 +48,8 @@ def _build_stage_fns():
     direct_fn = jax.jit(jax.vmap(evaluate_direct, in_axes=(None, None, 0, None)))
     full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0)))
     direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0)))
-    return direct_fn, full_fn, direct_plan_fn
+    return direct_fn, full_fn, direct_plan_fn, {Method.BRANCH_WAYPOINTS: completion(branch_waypoints, Method.BRANCH_WAYPOINTS),
+                                                Method.ROADMAP: completion(roadmap, Method.ROADMAP)}
 
 
 def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 256,
@@ -50,11 +63,12 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
     it costs in proportion to the scenarios that need it. Blocks go round-robin to ``devices``
     (default: all local devices), which work in parallel. Every scenario is planned
     independently and every call has the same shape, so for a given ``chunk`` the results are
-    bitwise identical whatever the batch, the order, or the device count (tests/batch/test_plan_batch.py).
+    bitwise identical whatever the batch, the order, or the device count (tests/planning/test_planner.py).
+    The completion stages (``cfg.roadmap``) run the same way on the paper method's failures.
     """
     chunk, sc_np, _ = prepare(robot, cam, scenarios, cfg, chunk, "plan_batch")
     B = sc_np.q_initial.shape[0]
-    direct_fn, full_fn, direct_plan_fn = _stage_fns(robot, cam, cfg)
+    direct_fn, full_fn, direct_plan_fn, completion_fns = _stage_fns(robot, cam, cfg)
     pool = Pool(local_devices(devices, "plan_batch"), robot, cam, cfg)
 
     def _direct_stage(call, sc):
@@ -69,7 +83,7 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
         for lo in range(0, n_run, chunk):
             sl = np.arange(lo, min(lo + chunk, n_run))
             args = (pad(take(sub, sl), chunk), pad(take(dsub, sl), chunk))
-            pending.append((idx[sl], pool.submit(pool.next(), lambda call, s, d: call(full_fn, s, d), *args)))
+            pending.append((idx[sl], pool.submit(pool.next(), lambda call, s, d: call(full_fn, s, d), *args), args[1]))
         rest = np.arange(n_run, idx.size)
         queue[:] = [(idx[rest], take(sub, rest), take(dsub, rest))] if rest.size else []
 
@@ -94,9 +108,47 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
         if queue:
             run_servo(final=True)
         plans = concat(out)
-        for idx, full in pending:
-            for f, v in zip(Plan._fields, full.result()):
+        parts = []  # the servo stage's blocks, for the completion stages
+        for idx, full, d in pending:
+            p, q, n = full.result()
+            for f, v in zip(Plan._fields, p):
                 getattr(plans, f)[idx] = np.asarray(v)[: idx.size]
+            if cfg.roadmap.any_stage:
+                parts.append((idx, take(d, np.arange(idx.size)), np.asarray(q)[: idx.size], np.asarray(n)[: idx.size]))
+        if parts:
+            plans = _complete(plans, parts, sc_np, pool, completion_fns, cfg)
     finally:
         pool.close()  # also on Ctrl-C: the device threads finish their call and stop
+    return plans
+
+
+def _complete(plans: Plan, parts: list, sc_np, pool: Pool, fns: dict, cfg: PlanConfig) -> Plan:
+    """The completion stages on the paper method's failures, each on what the one before left;
+    then ``NO_PATH_FOUND`` for what none solved (as ``planner.finalize``). ``parts``: the servo
+    stage's blocks, ``(rows, direct results, servo path, servo steps)``; only the failures' rows
+    are kept (a servo path is ``steps + 1`` configurations a task)."""
+    kept = []
+    for idx, d, q, k in parts:
+        fail = np.nonzero(np.isin(plans.status[idx], RESCUABLE))[0]
+        if fail.size:
+            kept.append((idx[fail], take(d, fail), np.asarray(q)[fail], np.asarray(k)[fail]))
+    if not kept:
+        return plans
+    rows = np.concatenate([e[0] for e in kept])
+    direct, q, k = (concat([e[i] for e in kept]) for i in (1, 2, 3))
+    sub_plans, sub_sc = take(plans, rows), take(sc_np, rows)
+    stages = [m for m, on in ((Method.BRANCH_WAYPOINTS, cfg.roadmap.branch_waypoints),
+                              (Method.ROADMAP, cfg.roadmap.roadmap)) if on]
+    for method in stages:
+        todo = np.nonzero(np.isin(sub_plans.status, RESCUABLE))[0]
+        if not todo.size:
+            break
+        # Blocks of one fixed size, the smallest: these stages cost ~100x a direct move per task,
+        # so padding a queue to whole ``chunk``s would cost more than the calls saved.
+        for sl, res in pool.map_rows(fns[method], todo, COMPLETION_BLOCK, sub_sc, direct, sub_plans, q, k):
+            for f, v in zip(Plan._fields, res):
+                getattr(sub_plans, f)[sl] = v
+    sub_plans.status[np.isin(sub_plans.status, RESCUABLE)] = Status.NO_PATH_FOUND
+    for f in Plan._fields:
+        getattr(plans, f)[rows] = getattr(sub_plans, f)
     return plans

@@ -10,7 +10,7 @@ from jaxvis.batch.pool import Pool, built_once, concat, local_devices, prepare
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
-from jaxvis.planning.status import Status
+from jaxvis.planning.status import Status, failing_waypoints
 from jaxvis.vision.camera import Camera
 
 
@@ -42,7 +42,7 @@ def refine_batch(robot: Robot, cam: Camera, scenarios: Scenario, plans: Plan, cf
                   np.zeros(B, np.int32), np.zeros(B, bool), before.copy(), np.zeros(B, bool))
     todo = plans.status == Status.WAYPOINTS
     if rcfg.rescue:
-        todo |= plans.status == Status.WAYPOINTS_EXHAUSTED
+        todo |= failing_waypoints(plans.status, plans.paper_status)
     idx = np.nonzero(todo)[0]
     if idx.size == 0:
         return out

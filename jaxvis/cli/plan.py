@@ -16,7 +16,7 @@ from jaxvis.batch.pool import built_once
 from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_config, scenario
 from jaxvis.paper import figures
 from jaxvis.planning.planner import Plan, plan
-from jaxvis.planning.status import Status
+from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
 
 
 def add(sub) -> None:
@@ -39,10 +39,15 @@ def main(args) -> int:
 def _plan_dict(p: Plan, cfg) -> dict:
     n = int(p.n_waypoints)
     status = Status(int(p.status))
-    has_path = status in (Status.DIRECT, Status.WAYPOINTS, Status.WAYPOINTS_EXHAUSTED)
+    has_path = status in (Status.DIRECT, Status.WAYPOINTS) or bool(failing_waypoints(status, int(p.paper_status)))
     scheme = cfg.schemes[int(p.scheme)] if status == Status.DIRECT else cfg.waypoint_scheme
+    method = Method(int(p.method))
     return {
-        "status": status.name, "waypoints": n, "configurations_sent": n + 2 if has_path else 0,
+        "status": status.name, "method": None if method == Method.NONE else method.name.lower(),
+        "paper_status": Status(int(p.paper_status)).name, "stages": _stages(p, cfg),
+        "roadmap_nodes": int(p.roadmap_nodes), "roadmap_edges": int(p.roadmap_edges),
+        "waypoints_before_shortcut": int(p.waypoints_before_shortcut),
+        "waypoints": n, "configurations_sent": n + 2 if has_path else 0,
         "scheme": scheme if has_path else None,
         "q": np.asarray(p.waypoints, float)[: n + 2].tolist() if has_path else [],
         "segment_margins_px": np.asarray(p.segment_margin, float)[: n + 1].tolist() if has_path else [],
@@ -51,9 +56,33 @@ def _plan_dict(p: Plan, cfg) -> dict:
     }
 
 
+def _stages(p: Plan, cfg) -> list:
+    """The stages tried, in order, each with what it gave: ``[(stage, outcome)]``."""
+    paper = Status(int(p.paper_status))
+    method = Method(int(p.method))
+    out = [("direct", "plan" if paper == Status.DIRECT else ("not run" if paper in (
+        Status.INVALID, Status.NOT_VISIBLE_AT_ENDS, Status.NO_IK) else "no visible move"))]
+    if paper in (Status.WAYPOINTS, *RESCUABLE):
+        out.append(("waypoints", "plan" if paper == Status.WAYPOINTS else paper.name))
+    if paper in RESCUABLE:
+        for m, on in ((Method.BRANCH_WAYPOINTS, cfg.roadmap.branch_waypoints), (Method.ROADMAP, cfg.roadmap.roadmap)):
+            if not on:
+                out.append((m.name.lower(), "off"))
+            elif method == m:
+                out.append((m.name.lower(), "plan"))
+                break
+            else:
+                out.append((m.name.lower(), "no plan"))
+    return out
+
+
 def _print_plan(title: str, d: dict) -> None:
     print(f"\n{title}: {d['status']}, {d['waypoints']} waypoint(s), {d['scheme']} segments, "
           f"least margin {d['min_margin_px']:.1f} px, travel {d['joint_travel_rad']:.3f} rad, {d['duration_s']:.2f} s")
+    print("  stages: " + "; ".join(f"{s} {o}" for s, o in d["stages"]))
+    if d["stages"][-1][0] == "roadmap":
+        print(f"  roadmap: {d['roadmap_nodes']} nodes, {d['roadmap_edges']} passing edges, path of "
+              f"{d['waypoints_before_shortcut']} waypoint(s) before shortcutting")
     if not d["q"]:
         return
     print(f"  {'node':<6}" + "".join(f"{'q' + str(j + 1) + ' deg':>10}" for j in range(len(d["q"][0])))

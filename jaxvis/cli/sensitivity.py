@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from jaxvis.analysis.sensitivity import Sigmas
 from jaxvis.cli.options import add_scenario_options, scenario
+from jaxvis.planning.status import failing_waypoints
 
 
 def add(sub) -> None:
@@ -30,7 +31,7 @@ def run(args) -> int:
     robot, cam, sc, cfg, what = scenario(args)
     plan = jax.jit(jv.plan)(robot, cam, sc, cfg)
     status = jv.Status(int(plan.status))
-    if status not in (jv.Status.DIRECT, jv.Status.WAYPOINTS, jv.Status.WAYPOINTS_EXHAUSTED):
+    if status not in (jv.Status.DIRECT, jv.Status.WAYPOINTS) and not failing_waypoints(status, int(plan.paper_status)):
         raise ValueError(f"{what}: the planner found no path ({status.name}); nothing to analyze")
     print(f"{what}: {status.name} plan, {int(plan.n_waypoints)} waypoint(s), planned margin "
           f"{float(plan.min_margin):.1f} px (border {float(cfg.border_px):g} px)")

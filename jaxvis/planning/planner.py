@@ -1,9 +1,13 @@
-"""The complete planner: a direct move if one is visible, else virtual IBVS and sparse waypoints.
+"""The complete planner: a direct move if one is visible, else virtual IBVS and sparse
+waypoints (the paper's method), else branch-aware waypoints, else a visibility roadmap.
 
 ``plan`` is one scenario, pure and jittable (under ``vmap`` every stage runs for every
 scenario): ``evaluate_direct`` (every IK branch x scheme, eq. 7), then ``waypoint_stage`` (the
-servo and the waypoints on its path), then ``assemble`` (the status and the plan's fields).
-``jaxvis.plan_batch`` is the host edge that runs the stages on batches.
+servo and the waypoints on its path), then ``assemble`` (the paper's status and the plan's
+fields), then, where the paper's method gave up (``RESCUABLE``), ``rescue`` with each
+completion stage of ``planning.roadmap`` in turn, and ``finalize`` (``NO_PATH_FOUND`` where
+none found a plan). ``jaxvis.plan_batch`` is the host edge that runs the stages on batches,
+each only on what the earlier ones left.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ from jaxvis.planning.direct import DirectResult, evaluate_direct, segment, segme
 from jaxvis.planning.ibvs.law import ServoResult
 from jaxvis.planning.ibvs.robot import servo
 from jaxvis.planning.problem import PlanConfig, Scenario
-from jaxvis.planning.status import Status
+from jaxvis.planning.roadmap import Completion, branch_waypoints, roadmap
+from jaxvis.planning.status import RESCUABLE, Method, Status
 from jaxvis.planning.waypoints import compact, split_recursively
 from jaxvis.vision.camera import Camera
 from jaxvis.vision.visibility import min_margin_at, pose_margin, prepare_view
@@ -30,7 +35,12 @@ class Plan(NamedTuple):
     the goal repeated (``n_waypoints`` interior ones are used); ``segment_margin``
     ``(2**max_depth,)`` px per segment (``inf`` past the used ones); for a direct move the
     waypoints are just start and goal. ``scheme`` indexes ``cfg.schemes`` (waypoint plans use
-    ``cfg.schemes[0]``).
+    ``cfg.schemes[0]``). ``method`` the stage that produced the plan (a ``Method``; -1: none);
+    ``paper_status`` the paper's method's verdict alone (``status`` differs where a later stage
+    found a plan, or none did: ``NO_PATH_FOUND``). ``roadmap_nodes`` / ``roadmap_edges`` the
+    last completion graph's valid nodes and passing edges, ``waypoints_before_shortcut`` its
+    path's interior waypoints before shortcutting (0 / 0 / -1 where no completion stage ran).
+    A ``NO_PATH_FOUND`` plan keeps the paper's waypoints where it had some (a failing path).
     """
 
     status: Array
@@ -50,6 +60,11 @@ class Plan(NamedTuple):
     servo_lost_view: Array
     servo_near_singular: Array
     servo_nan: Array
+    method: Array
+    paper_status: Array
+    roadmap_nodes: Array
+    roadmap_edges: Array
+    waypoints_before_shortcut: Array
 
 
 def ends_visible(robot: Robot, cam: Camera, scenario: Scenario, border_px) -> Array:
@@ -59,10 +74,6 @@ def ends_visible(robot: Robot, cam: Camera, scenario: Scenario, border_px) -> Ar
     start = min_margin_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px)
     goal = pose_margin(cam, scenario.T_cam_obj_goal, scenario.points_obj, border_px)
     return (start >= 0) & (goal >= 0)
-
-
-def _finite(tree) -> Array:
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
 
 
 def _finite(tree) -> Array:
@@ -134,7 +145,46 @@ def waypoint_stage(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfi
 def plan(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig) -> Plan:
     """Plan one scenario (jittable; under ``vmap`` every stage runs for every scenario)."""
     direct = evaluate_direct(robot, cam, scenario, cfg)
-    return assemble(robot, cam, scenario, cfg, direct, waypoint_stage(robot, cam, scenario, cfg, direct))
+    stage = waypoint_stage(robot, cam, scenario, cfg, direct)
+    p = assemble(robot, cam, scenario, cfg, direct, stage)
+    servo_q, steps = stage.servo.q, stage.servo.steps_used
+    if cfg.roadmap.branch_waypoints:
+        p = rescue(p, branch_waypoints(robot, cam, scenario, cfg, direct, servo_q, steps), direct, Method.BRANCH_WAYPOINTS)
+    if cfg.roadmap.roadmap:
+        p = rescue(p, roadmap(robot, cam, scenario, cfg, direct, servo_q, steps), direct, Method.ROADMAP)
+    return finalize(p, cfg)
+
+
+def rescue(p: Plan, comp: Completion, direct: DirectResult, method: int) -> Plan:
+    """``p`` with the completion stage's plan where the paper's method gave up and ``comp`` found
+    one (and its graph's size wherever it was tried)."""
+    tried = (p.status == RESCUABLE[0]) | (p.status == RESCUABLE[1])
+    take = tried & comp.found
+    pick = lambda new, old: jnp.where(take, new, old)
+    return p._replace(
+        status=pick(jnp.int32(Status.WAYPOINTS), p.status),
+        method=pick(jnp.int32(method), p.method),
+        branch=pick(comp.branch, p.branch),
+        scheme=pick(jnp.int32(0), p.scheme),
+        waypoints=pick(comp.nodes, p.waypoints),
+        n_waypoints=pick(comp.count - 2, p.n_waypoints),
+        q_goal=pick(direct.q_goal[comp.branch], p.q_goal),
+        segment_margin=pick(comp.segment_margin, p.segment_margin),
+        min_margin=pick(jnp.min(comp.segment_margin), p.min_margin),
+        joint_travel=pick(comp.joint_travel, p.joint_travel),
+        duration_s=pick(comp.duration_s, p.duration_s),
+        roadmap_nodes=jnp.where(tried, comp.graph_nodes, p.roadmap_nodes),
+        roadmap_edges=jnp.where(tried, comp.graph_edges, p.roadmap_edges),
+        waypoints_before_shortcut=jnp.where(tried, comp.path_waypoints, p.waypoints_before_shortcut),
+    )
+
+
+def finalize(p: Plan, cfg: PlanConfig) -> Plan:
+    """With a completion stage on, what none of the stages solved ends ``NO_PATH_FOUND``."""
+    if not cfg.roadmap.any_stage:
+        return p
+    tried = (p.status == RESCUABLE[0]) | (p.status == RESCUABLE[1])
+    return p._replace(status=jnp.where(tried, jnp.int32(Status.NO_PATH_FOUND), p.status))
 
 
 def assemble(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
@@ -192,4 +242,10 @@ def assemble(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
         servo_lost_view=staged & res.lost_view,
         servo_near_singular=staged & res.near_singular,
         servo_nan=staged & res.nan,
+        method=jnp.where(status == Status.DIRECT, Method.DIRECT,
+                         jnp.where(status == Status.WAYPOINTS, Method.WAYPOINTS, Method.NONE)).astype(jnp.int32),
+        paper_status=status,
+        roadmap_nodes=jnp.int32(0),
+        roadmap_edges=jnp.int32(0),
+        waypoints_before_shortcut=jnp.int32(-1),
     )

@@ -54,7 +54,52 @@ class Scenario:
 
 @partial(
     jax.tree_util.register_dataclass,
-    data_fields=["border_px", "fps", "blend", "servo"],
+    data_fields=["seed", "spread", "distance_spread"],
+    meta_fields=["branch_waypoints", "roadmap", "nodes", "neighbors", "edge_samples", "path_nodes"],
+)
+@dataclasses.dataclass(frozen=True)
+class RoadmapConfig:
+    """The stages after the paper's method (``planning.roadmap``), for what it leaves unsolved.
+
+    Static: ``branch_waypoints`` / ``roadmap`` switch the two stages on (both off: the paper's
+    method alone, whose verdicts ``WAYPOINTS_EXHAUSTED`` / ``SERVO_FAILED`` are then final);
+    ``nodes`` roadmap configurations per task (in-limit IK branches of sampled views that see
+    the target, and servo path configurations; the start and the 8 goal branches come on top);
+    ``neighbors`` joint-space nearest neighbours each node is joined to; ``edge_samples`` samples
+    of the visibility check on every roadmap edge; ``path_nodes`` nodes of the roadmap path (evenly
+    spaced along it) among which the shortcut is chosen. Traced (a sweep over them is one executable): ``seed`` (a task's samples
+    come from ``fold_in(seed, hash of the task)``), ``spread`` (how far sampled view directions
+    stray from the start-to-goal arc, a standard deviation on the unit sphere) and
+    ``distance_spread`` (the log-normal spread of the sampled camera distances).
+    """
+
+    seed: Array = 0
+    spread: Array = 0.6
+    distance_spread: Array = 0.1
+    branch_waypoints: bool = True
+    roadmap: bool = True
+    nodes: int = 96
+    neighbors: int = 16
+    edge_samples: int = 16
+    path_nodes: int = 12
+
+    def __post_init__(self):
+        for name in ("branch_waypoints", "roadmap"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"RoadmapConfig.{name}: need a bool, got {getattr(self, name)!r}")
+        for name, lo in (("nodes", 1), ("neighbors", 1), ("edge_samples", 2), ("path_nodes", 2)):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+                raise ValueError(f"RoadmapConfig.{name}: need an int >= {lo}, got {v!r}")
+
+    @property
+    def any_stage(self) -> bool:
+        return self.branch_waypoints or self.roadmap
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["border_px", "fps", "blend", "servo", "roadmap"],
     meta_fields=["schemes", "samples", "max_frames", "max_depth", "criterion"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +110,9 @@ class PlanConfig:
     per segment), ``max_frames`` (capacity of the frame-rate sampling, 0 = off).
 
     ``servo``: the virtual IBVS settings (a ``ServoConfig``; its ``border_px`` is the border of
-    its lost-view flag, default 0: the image edge). Waypoints: static ``max_depth`` (levels of
+    its lost-view flag, default 0: the image edge). ``roadmap``: the stages that run where the
+    paper's method gives up (a ``RoadmapConfig``: branch-aware waypoints, a visibility roadmap).
+    Waypoints: static ``max_depth`` (levels of
     splitting, at most ``2**max_depth - 1`` waypoints) and ``criterion`` ("half_distance" |
     "min_jacobian"). Waypoint segments use ``waypoint_scheme``.
     """
@@ -74,6 +121,7 @@ class PlanConfig:
     fps: Array = 30.0
     blend: Array = float("nan")
     servo: ServoConfig = ServoConfig()
+    roadmap: RoadmapConfig = RoadmapConfig()
     schemes: tuple = ("linear",)
     samples: int = 256
     max_frames: int = 512
@@ -90,6 +138,8 @@ class PlanConfig:
                 raise ValueError(f"PlanConfig.schemes: unknown scheme {s!r}; choose from {SEGMENT_SCHEMES}")
         if not isinstance(self.servo, ServoConfig):
             raise ValueError(f"PlanConfig.servo: need a ServoConfig, got {type(self.servo).__name__}")
+        if not isinstance(self.roadmap, RoadmapConfig):
+            raise ValueError(f"PlanConfig.roadmap: need a RoadmapConfig, got {type(self.roadmap).__name__}")
         if not isinstance(self.samples, int) or self.samples < 2:
             raise ValueError(f"PlanConfig.samples: need an int >= 2, got {self.samples!r}")
         if self.criterion not in CRITERIA:

@@ -23,6 +23,10 @@ A study file has four tables and one top-level key, every one optional::
     steps = 500
     gain = 0.5
 
+    [plan.roadmap]                     # fields of jv.RoadmapConfig (where the paper's method gives up)
+    nodes = 96
+    roadmap = true                     # false (and branch_waypoints = false): the paper's method alone
+
 ``resolve`` fills in every default, so the resolved dictionary (kept in a study's manifest,
 hashed to recognise the study) says everything that decides the results. Errors name the key
 (``plan.boder_px``) and the problem; they are ``ConfigError`` (a ``ValueError``), which the
@@ -38,14 +42,16 @@ import math
 import sys
 
 from jaxvis.planning.ibvs.law import ServoConfig
-from jaxvis.planning.problem import PlanConfig
+from jaxvis.planning.problem import PlanConfig, RoadmapConfig
 from jaxvis.vision.cameras import XC_HR70_DEFAULT_FOCAL_MM
 
 #: Plan fields a sweep may vary without recompiling (traced numbers; ``servo.*`` are the
 #: ``ServoConfig``'s), and the camera's.
 TRACED_PLAN = ("border_px", "fps", "blend", "servo.gain", "servo.dt", "servo.damping_max", "servo.damping_eps",
-               "servo.tolerance_px", "servo.stall_px")
-SWEEPABLE = TRACED_PLAN + ("fov_scale", "focal_mm")
+               "servo.tolerance_px", "servo.stall_px", "roadmap.seed", "roadmap.spread", "roadmap.distance_spread")
+#: Shape settings a sweep may vary too: every value compiles its own planner (once).
+STATIC_PLAN = ("roadmap.nodes", "roadmap.neighbors", "roadmap.edge_samples")
+SWEEPABLE = TRACED_PLAN + STATIC_PLAN + ("fov_scale", "focal_mm")
 #: ``[plan]`` keys of earlier versions, now in ``[plan.servo]`` (named in the error message).
 MOVED_TO_SERVO = {"servo_gain": "gain", "servo_dt": "dt", "damping_max": "damping_max", "damping_eps": "damping_eps",
                   "tolerance_px": "tolerance_px", "servo_steps": "steps", "servo_depth": "depth"}
@@ -73,13 +79,21 @@ def _plan_defaults() -> dict:
 
 def plan_config(plan: dict) -> PlanConfig:
     """The ``PlanConfig`` of a resolved ``[plan]`` table."""
-    return PlanConfig(**{**plan, "schemes": tuple(plan["schemes"]), "servo": ServoConfig(**plan["servo"])})
+    return PlanConfig(**{**plan, "schemes": tuple(plan["schemes"]), "servo": ServoConfig(**plan["servo"]),
+                         "roadmap": RoadmapConfig(**plan["roadmap"])})
 
 
 def with_value(cfg: PlanConfig, param: str, value) -> PlanConfig:
-    """``cfg`` with the traced field ``param`` (``TRACED_PLAN``; ``servo.gain``...) set to ``value``."""
-    if param.startswith("servo."):
-        return dataclasses.replace(cfg, servo=dataclasses.replace(cfg.servo, **{param[len("servo."):]: value}))
+    """``cfg`` with the field ``param`` (``TRACED_PLAN``, ``STATIC_PLAN``; ``servo.gain``...) set
+    to ``value`` (an int for a static one)."""
+    head, _, rest = param.partition(".")
+    if rest:
+        inner = getattr(cfg, head)
+        if param in STATIC_PLAN:
+            if float(value) != int(value):
+                raise ConfigError(f"sweep: {param} takes whole numbers, got {value!r}")
+            value = int(value)
+        return dataclasses.replace(cfg, **{head: dataclasses.replace(inner, **{rest: value})})
     return dataclasses.replace(cfg, **{param: value})
 
 

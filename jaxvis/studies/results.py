@@ -49,7 +49,40 @@ def read(out, columns=None):
 SUCCESS = ("DIRECT", "WAYPOINTS")
 
 
-def _stats(status: np.ndarray, n_wp: np.ndarray, margin: np.ndarray) -> dict:
+#: Columns of the completion stages (studies written before them lack these).
+_METHOD_COLUMNS = ("method", "paper_status", "roadmap_nodes", "roadmap_edges", "waypoints_before_shortcut",
+                   "joint_travel")
+#: Tasks no planner can solve whatever it searches: they do not count against "solvable planned".
+UNSOLVABLE = ("NOT_VISIBLE_AT_ENDS", "NO_IK", "INVALID")
+
+
+def _method_stats(status, n_wp, cols: dict) -> dict:
+    """Plans by method, the paper's method alone, the planned share of the solvable tasks, and
+    the roadmap plans' statistics (``cols``: the ``_METHOD_COLUMNS`` present)."""
+    if "method" not in cols:
+        return {}
+    method = cols["method"].astype(object)
+    ok = np.isin(status, SUCCESS)
+    solvable = ~np.isin(status, UNSOLVABLE)
+    paper = cols["paper_status"].astype(str)
+    rm = method == "roadmap"
+    tried = np.isin(paper, ("WAYPOINTS_EXHAUSTED", "SERVO_FAILED"))
+    med = lambda a: float(np.median(a)) if a.size else float("nan")  # noqa: E731
+    return {
+        "method_counts": {m: int(np.sum(method == m)) for m in ("direct", "waypoints", "branch_waypoints", "roadmap")},
+        "paper_success_rate": float(np.isin(paper, SUCCESS).mean()) if paper.size else float("nan"),
+        "solvable_planned_rate": float(ok[solvable].mean()) if solvable.any() else float("nan"),
+        "roadmap": {
+            "plans": int(rm.sum()), "tried": int(tried.sum()),
+            "nodes_median": med(cols["roadmap_nodes"][tried]), "edges_median": med(cols["roadmap_edges"][tried]),
+            "waypoints_before_median": med(cols["waypoints_before_shortcut"][rm]),
+            "waypoints_after_median": med(n_wp[rm]), "waypoints_after_max": int(n_wp[rm].max()) if rm.any() else -1,
+            "joint_travel_median": med(cols["joint_travel"][rm]),
+        },
+    }
+
+
+def _stats(status: np.ndarray, n_wp: np.ndarray, margin: np.ndarray, cols: dict | None = None) -> dict:
 
     n = int(status.size)
     counts = {s.name: int(np.sum(status == s.name)) for s in Status}
@@ -64,6 +97,7 @@ def _stats(status: np.ndarray, n_wp: np.ndarray, margin: np.ndarray) -> dict:
         "waypoint_histogram": hist, "mean_waypoints": float(n_wp[wp].mean()) if wp.any() else float("nan"),
         "margin_px": {"min": float(m.min()) if m.size else float("nan"), "p5": q(5), "median": q(50), "mean":
                       float(m.mean()) if m.size else float("nan"), "max": float(m.max()) if m.size else float("nan")},
+        **_method_stats(status, n_wp, cols or {}),
     }
 
 
@@ -90,7 +124,7 @@ def _post_stats(status, margin, post: dict) -> dict:
             "at_ceiling": int(np.sum(after >= ceiling - 0.5)),
             "waypoints_dropped": int(post["refine_dropped"][wp].sum()),
             "became_direct": int(np.sum(wp & (after_status == "DIRECT"))),
-            "rescued": int(np.sum((status == "WAYPOINTS_EXHAUSTED") & (after_status == "WAYPOINTS"))),
+            "rescued": int(np.sum(np.isin(status, ("WAYPOINTS_EXHAUSTED", "NO_PATH_FOUND")) & (after_status == "WAYPOINTS"))),
             "success_rate_after": float(np.isin(after_status, SUCCESS).mean()),
         }
     if "certified" in post:
@@ -112,17 +146,20 @@ def summarize(out) -> dict:
     if len(completed(out)) < m["units"]:
         raise StudyError(f"{out}: {len(completed(out))} of {m['units']} result files complete; run with --resume to finish")
     extra = [c for c in _POST_COLUMNS if c in m["columns"]]
-    cols = ["status", "n_waypoints", "min_margin_px"] + extra + (["sweep_index"] if m["sweep"] else [])
+    meth = [c for c in _METHOD_COLUMNS if c in m["columns"]]
+    cols = ["status", "n_waypoints", "min_margin_px"] + extra + meth + (["sweep_index"] if m["sweep"] else [])
     t = read(out, cols)
     status = np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str)
     n_wp = t["n_waypoints"].to_numpy()
     margin = t["min_margin_px"].to_numpy()
     post = {c: np.asarray(t[c].to_numpy(zero_copy_only=False)) for c in extra}
+    mc = {c: np.asarray(t[c].to_numpy(zero_copy_only=False)) for c in meth}
     if not m["sweep"]:
-        return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin),
+        return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin, mc),
                 **_post_stats(status, margin, post)}
     idx = t["sweep_index"].to_numpy()
-    per = [dict(value=v, **_stats(status[idx == j], n_wp[idx == j], margin[idx == j]))
+    per = [dict(value=v, **_stats(status[idx == j], n_wp[idx == j], margin[idx == j],
+                                  {c: a[idx == j] for c, a in mc.items()}))
            for j, v in enumerate(m["sweep"]["values"])]
     return {"kind": "sweep", "n": m["n"], "seed": m["seed"], "param": m["sweep"]["param"], "values": per}
 
@@ -137,6 +174,16 @@ def summary_markdown(s: dict) -> str:
         lines = [f"{s['n']:,} scenarios (seed {s['seed']}): {pct(s['success_rate'])} planned, "
                  f"{pct(s['direct_rate'])} by a direct move", "", "| status | count | rate |", "| --- | ---: | ---: |"]
         lines += [f"| {k} | {v:,} | {pct(s['status_rates'][k])} |" for k, v in s["status_counts"].items() if v]
+        if "method_counts" in s:
+            lines += ["", f"planned {pct(s['solvable_planned_rate'])} of the tasks a planner could solve (visible ends, "
+                      f"an in-limit goal branch); the paper's method alone: {pct(s['paper_success_rate'])} of all",
+                      "", "| method | plans | rate |", "| --- | ---: | ---: |"]
+            lines += [f"| {k} | {v:,} | {pct(v / s['n'])} |" for k, v in s["method_counts"].items()]
+            r = s["roadmap"]
+            lines += ["", f"roadmap: tried on {r['tried']:,} tasks (median {r['nodes_median']:.0f} nodes, "
+                      f"{r['edges_median']:.0f} passing edges), {r['plans']:,} plans; waypoints median "
+                      f"{r['waypoints_before_median']:.0f} before shortcutting, {r['waypoints_after_median']:.0f} after "
+                      f"(max {r['waypoints_after_max']}); joint travel median {r['joint_travel_median']:.2f} rad"]
         lines += ["", "| waypoints | plans |", "| ---: | ---: |"]
         lines += [f"| {k} | {v:,} |" for k, v in s["waypoint_histogram"].items()]
         mm = s["margin_px"]
@@ -157,12 +204,13 @@ def summary_markdown(s: dict) -> str:
             lines += ["", f"certified visible between samples: {c['certified']:,} of {c['plans']:,} plans "
                       f"({pct(c['fraction'])}; direct {pct(c['direct_fraction'])}, waypoints {pct(c['waypoints_fraction'])})"]
         return "\n".join(lines)
-    head = "| " + s["param"] + " | planned | direct | " + " | ".join(
+    head = "| " + s["param"] + " | planned | solvable planned | direct | " + " | ".join(
         st.name for st in Status if st.name not in SUCCESS) + " | mean waypoints | margin p5 (px) | margin median (px) |"
     lines = [f"Sweep of {s['param']} over {len(s['values'])} values, {s['n']:,} scenarios each (seed {s['seed']})",
              "", head, "|" + " ---: |" * (head.count("|") - 1)]
     for v in s["values"]:
         fails = " | ".join(f"{v['status_counts'][st.name]:,}" for st in Status if st.name not in SUCCESS)
-        lines.append(f"| {v['value']:g} | {pct(v['success_rate'])} | {pct(v['direct_rate'])} | {fails} | "
+        lines.append(f"| {v['value']:g} | {pct(v['success_rate'])} | {pct(v.get('solvable_planned_rate', float('nan')))} | "
+                     f"{pct(v['direct_rate'])} | {fails} | "
                      f"{v['mean_waypoints']:.2f} | {v['margin_px']['p5']:.1f} | {v['margin_px']['median']:.1f} |")
     return "\n".join(lines)

@@ -8,15 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxvis.planning.status import Status
+from jaxvis.planning.status import Method, Status
 
 #: One row per scenario, then the generator's drawn parameters (``scenarios.Sample.params``)
 #: and, in a sweep, ``sweep_index`` and the swept value under its own name. Where no path was
 #: produced (``NO_IK``, ``NOT_VISIBLE_AT_ENDS``, ``INVALID``, ``SERVO_FAILED``) margins, travel
-#: and duration are NaN, ``branch`` -1, ``scheme`` null and ``n_waypoints`` 0.
+#: and duration are NaN, ``branch`` -1, ``scheme`` null and ``n_waypoints`` 0 (so too for
+#: ``NO_PATH_FOUND`` where the paper's method left no waypoints, i.e. its servo failed).
 COLUMNS = {
     "scenario_id": "task index in the seeded stream (int64)",
-    "status": "planner status name (DIRECT, WAYPOINTS, ...)",
+    "status": "planner status name (DIRECT, WAYPOINTS, ..., NO_PATH_FOUND)",
+    "method": "the stage that produced the plan: direct, waypoints, branch_waypoints, roadmap (null: none)",
+    "paper_status": "the paper's method's own verdict (WAYPOINTS_EXHAUSTED, SERVO_FAILED where it gave up)",
     "branch": "IK branch of the goal configuration (-1: none)",
     "scheme": "interpolation scheme of the plan (null: none)",
     "n_waypoints": "interior waypoints (0 for a direct move)",
@@ -28,6 +31,9 @@ COLUMNS = {
     "servo_near_singular": "the servo passed near a singularity (damping active)",
     "servo_joint_limit": "the servo's own path left the joint limits",
     "accepted": "the scenario generator found an accepted draw",
+    "roadmap_nodes": "valid nodes of the last completion graph tried (0: none ran)",
+    "roadmap_edges": "edges of that graph that passed their check",
+    "waypoints_before_shortcut": "interior waypoints of its graph path before shortcutting (-1: no path)",
 }
 
 
@@ -48,9 +54,19 @@ CERTIFY_COLUMNS = {
 }
 
 
-def _no_path(status):
+def _no_path(status, paper_status=None):
+    """Rows without a path: no plan and no failing waypoints either."""
+    status = np.asarray(status)
+    none = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+    if paper_status is not None:
+        none |= (status == Status.NO_PATH_FOUND) & (np.asarray(paper_status) == Status.SERVO_FAILED)
+    return none
 
-    return np.isin(np.asarray(status), [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+
+def _method_names(method):
+    names = np.array([m.name.lower() for m in Method if m >= 0] + [None], dtype=object)
+    m = np.asarray(method)
+    return names[np.where(m < 0, len(names) - 1, m)].tolist()
 
 
 def _status_names(status):
@@ -66,7 +82,7 @@ def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None):
 
     status = np.asarray(plans.status)
     names = _status_names(status)
-    no_path = _no_path(status)
+    no_path = _no_path(status, plans.paper_status)
     schemes = np.array(list(cfg.schemes) + [None], dtype=object)
     scheme_idx = np.where(no_path | (np.asarray(plans.scheme) < 0), len(cfg.schemes), np.asarray(plans.scheme))
 
@@ -76,6 +92,8 @@ def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None):
     cols = {
         "scenario_id": pa.array(np.asarray(ids, np.int64)),
         "status": pa.array(names, pa.string()),
+        "method": pa.array(_method_names(plans.method), pa.string()),
+        "paper_status": pa.array(_status_names(plans.paper_status), pa.string()),
         "branch": pa.array(np.where(no_path, -1, np.asarray(plans.branch)).astype(np.int8)),
         "scheme": pa.array(schemes[scheme_idx].tolist(), pa.string()),
         "n_waypoints": pa.array(np.where(no_path, 0, np.asarray(plans.n_waypoints)).astype(np.int16)),
@@ -87,13 +105,16 @@ def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None):
         "servo_near_singular": pa.array(np.asarray(plans.servo_near_singular, bool)),
         "servo_joint_limit": pa.array(np.asarray(plans.servo_joint_limit, bool)),
         "accepted": pa.array(np.asarray(sample.accepted, bool)),
+        "roadmap_nodes": pa.array(np.asarray(plans.roadmap_nodes).astype(np.int32)),
+        "roadmap_edges": pa.array(np.asarray(plans.roadmap_edges).astype(np.int32)),
+        "waypoints_before_shortcut": pa.array(np.asarray(plans.waypoints_before_shortcut).astype(np.int16)),
     }
     for k, v in sample.params.items():
         v = np.asarray(v)
         cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
     if refined is not None:
         rp = refined.plan
-        none = _no_path(rp.status)
+        none = _no_path(rp.status, rp.paper_status)
         touched = refined.moved | (status == Status.WAYPOINTS) | refined.rescued
         cols["refined_status"] = pa.array(_status_names(rp.status), pa.string())
         cols["refined_n_waypoints"] = pa.array(np.where(none, 0, np.asarray(rp.n_waypoints)).astype(np.int16))
@@ -105,7 +126,7 @@ def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None):
         final = status if refined is None else np.asarray(refined.plan.status)
         cols["certified"] = pa.array(np.asarray(certs.certified, bool))
         cols["certified_lower_bound_px"] = pa.array(
-            np.where(_no_path(final), np.nan, np.asarray(certs.lower_bound_px, np.float64)).astype(np.float32))
+            np.where(_no_path(final, plans.paper_status if refined is None else refined.plan.paper_status), np.nan, np.asarray(certs.lower_bound_px, np.float64)).astype(np.float32))
     if swept is not None:
         j, param, value = swept
         cols["sweep_index"] = pa.array(np.full(len(ids), j, np.int16))

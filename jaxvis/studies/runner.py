@@ -54,7 +54,7 @@ COMPUTE_BLOCK = 256
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
-    """Vary one traced configuration value over ``values`` on the same scenarios."""
+    """Vary one configuration value over ``values`` on the same scenarios (``SWEEPABLE``)."""
 
     param: str
     values: tuple
@@ -67,6 +67,8 @@ class Sweep:
             raise ConfigError("sweep: needs at least one value")
         if not all(np.isfinite(vals)) and self.param != "blend":
             raise ConfigError(f"sweep: {self.param} values must be finite, got {list(vals)}")
+        if self.param in studyconfig.STATIC_PLAN and not all(v == int(v) and v >= 1 for v in vals):
+            raise ConfigError(f"sweep: {self.param} takes whole numbers >= 1, got {list(vals)}")
         object.__setattr__(self, "values", vals)
 
 
@@ -173,7 +175,8 @@ def _prepare_dir(out: Path, ident: dict, digest: str, chunk, resume: bool, proce
 
 
 def _variant(models: studyconfig.Models, resolved: dict, sweep: Sweep | None, j: int | None):
-    """Camera and PlanConfig for sweep value ``j`` (traced leaves only: no recompilation)."""
+    """Camera and PlanConfig for sweep value ``j`` (a traced leaf reuses the compiled planner; a
+    ``STATIC_PLAN`` value compiles its own, once)."""
     cam, cfg = models.camera, models.plan
     if sweep is None:
         return cam, cfg

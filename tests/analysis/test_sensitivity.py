@@ -33,7 +33,9 @@ def _direct_plan(robot, sc):
     return Plan(status=np.int32(Status.DIRECT), branch=np.int32(b), scheme=np.int32(0), waypoints=wp,
                 n_waypoints=np.int32(0), q_goal=q[b], segment_margin=np.zeros(C - 1), min_margin=z,
                 joint_travel=z, duration_s=z, servo_converged=False, servo_steps=0, servo_local_minimum=False,
-                servo_joint_limit=False, servo_lost_view=False, servo_near_singular=False, servo_nan=False)
+                servo_joint_limit=False, servo_lost_view=False, servo_near_singular=False, servo_nan=False,
+                method=np.int32(jv.Method.DIRECT), paper_status=np.int32(Status.DIRECT), roadmap_nodes=0,
+                roadmap_edges=0, waypoints_before_shortcut=-1)
 
 
 @pytest.fixture(scope="module")

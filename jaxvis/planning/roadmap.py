@@ -1,0 +1,346 @@
+"""Where the paper's method gives up: branch-aware waypoints and a visibility roadmap.
+
+The paper's servo path keeps the target in view but may leave the joint limits (a 6-DoF task
+leaves the servo no null space to avoid them), and its eq. (13) waypoints inherit that. Both
+stages here search a graph whose nodes are in-limit IK branches of camera poses that see the
+whole target (with the border), joined by the waypoint scheme's segments:
+
+* ``branch_waypoints``: the camera poses of the servo path at evenly spaced steps, all 8 IK
+  branches of each (turned into the limits nearest the servo's own values), in layers between
+  the start and the goal branches; a dynamic program over (layer, branch) picks the sequence
+  of least joint travel whose segments all pass.
+* ``roadmap``: camera poses sampled around the target (distances and directions around the
+  start-to-goal arc, and the servo path's poses), all their in-limit IK branches, the start
+  and the goal branches; each node joined to its ``neighbors`` nearest in joint space; the
+  shortest path by joint travel (Bellman-Ford over the dense edge matrix: fixed shapes, no
+  host round trip).
+
+Edges are checked at ``edge_samples`` samples (visibility with the border, joint limits).
+The path found is then shortcut: every pair of its nodes is checked at ``samples // 4``
+samples and the path of fewest segments (then least travel) through the pairs that pass is
+kept; finally every kept segment gets the planner's own check (``segment_report``: dense
+samples, joint limits, and the frame-rate samples where ``max_frames > 0``), so a plan from
+these stages is held to the same test as any other. Everything has fixed shapes and a task's
+samples come from ``fold_in(seed, hash of the task)``: its plan is bitwise independent of its
+neighbours in a batch, the chunk, the order and the device count.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxvis._types import Array
+from jaxvis.kinematics import se3
+from jaxvis.kinematics.ik import ik
+from jaxvis.kinematics.robot import Robot, fk, within_limits
+from jaxvis.motion.profiles import dense_s
+from jaxvis.planning.direct import DirectResult, segment, segment_report
+from jaxvis.planning.problem import PlanConfig, Scenario
+from jaxvis.vision.camera import Camera
+from jaxvis.vision.visibility import min_margin_at, pose_margin, prepare_view
+
+#: Roadmap view directions stray from the start-to-goal arc by ``spread`` times these, in turn.
+SPREAD_LEVELS = (0.25, 0.5, 1.0, 2.0)
+#: ... and their rolls from the ends' by these (a standard deviation added to the unit x axis).
+ROLL_LEVELS = (0.3, 1.0, 10.0)
+#: Shortcut pairs are checked at ``samples // PAIR_DIV`` samples (at least ``edge_samples``).
+PAIR_DIV = 8
+
+
+class Completion(NamedTuple):
+    """What a completion stage leaves for the plan (fields as ``WaypointStage``'s where shared).
+
+    ``found`` a plan passed every check; ``nodes`` ``(2**max_depth + 1, n)`` start, waypoints,
+    goal, then the goal repeated (``count`` used); ``branch`` the goal's IK branch;
+    ``segment_margin`` ``(2**max_depth,)`` px (``inf`` past the used ones); ``graph_nodes`` /
+    ``graph_edges`` the valid nodes and the edges that passed; ``path_waypoints`` interior
+    waypoints of the graph path before shortcutting (-1: no path).
+    """
+
+    found: Array
+    nodes: Array
+    count: Array
+    branch: Array
+    segment_margin: Array
+    duration_s: Array
+    joint_travel: Array
+    graph_nodes: Array
+    graph_edges: Array
+    path_waypoints: Array
+
+
+def task_hash(scenario: Scenario) -> Array:
+    """A ``uint32`` of the task's numbers (its start and both views): the per-task seed, the same
+    wherever in a batch (and on whichever device) the task is planned."""
+    words = []
+    for x in (scenario.q_initial, scenario.T_cam_obj_initial, scenario.T_cam_obj_goal):
+        x = jnp.ravel(jnp.asarray(x))
+        w = jax.lax.bitcast_convert_type(x, jnp.uint32)
+        words.append(jnp.ravel(w))
+    w = jnp.concatenate(words)
+    # A multiply-xorshift per word, weighted by an odd constant per position, summed mod 2**32.
+    w = (w ^ (w >> 16)) * jnp.uint32(0x7FEB352D)
+    w = (w ^ (w >> 15)) * jnp.uint32(0x846CA68B)
+    k = jnp.arange(w.shape[0], dtype=jnp.uint32) * jnp.uint32(2) + jnp.uint32(1)
+    return jnp.sum(w * (k * jnp.uint32(0x9E3779B9)), dtype=jnp.uint32)
+
+
+def _segments_check(robot, cam, view, cfg: PlanConfig, qa, qb, S: int):
+    """Segments ``qa -> qb`` ``(E, n)`` under the waypoint scheme at ``S`` samples each: visible
+    with the border and within the limits, ``(E,)`` (the cheap check of graph edges)."""
+    s = dense_s(S, qa.dtype)
+    if cfg.waypoint_scheme == "sequential":  # one joint at a time: its own path, limits checked
+        def one(a, b):
+            seg = segment(robot, cfg.waypoint_scheme, a, b, cfg)
+            return jnp.all(jax.vmap(lambda si: (min_margin_at(robot, cam, view, seg.at(a, b, si), cfg.border_px) >= 0)
+                                    & within_limits(robot, seg.at(a, b, si)))(s))
+        return jax.vmap(one)(qa, qb)
+
+    # The other joint schemes move every joint in sync: the straight line, whatever the timing
+    # law, and inside the limits (a box) between in-limit ends. No Segment: its timing is not
+    # needed here and cost as much as the samples (2192 edges x 16 samples: 2.8 -> 1.5 ms).
+    # (Samples-major, (S, E) reduced over S, ran 4x slower under the batch vmap.)
+    def one(a, b):
+        return jnp.min(jax.vmap(lambda si: min_margin_at(robot, cam, view, a + si * (b - a), cfg.border_px))(s)) >= 0
+    return jax.vmap(one)(qa, qb)
+
+
+def _finish(robot, cam, view, cfg: PlanConfig, q_path, count, ok_pairs_of) -> tuple:
+    """Shortcut a path ``q_path`` ``(P, n)`` (``count`` used nodes, start first, goal last) and
+    give it the planner's check; returns ``(found, nodes (C, n), count, seg margin, duration,
+    travel)``. ``ok_pairs_of(qa, qb)`` checks the pairs ``(E, n)``."""
+    P, n = q_path.shape
+    C = 2**cfg.max_depth + 1
+    ii, jj = jnp.triu_indices(P, 1)
+    ok = ok_pairs_of(q_path[ii], q_path[jj]) & (jj < count)
+    ok_m = jnp.zeros((P, P), bool).at[ii, jj].set(ok)
+    # Consecutive nodes passed as graph edges; the pair check is denser and may still refuse one.
+    travel_m = jnp.linalg.norm(q_path[:, None] - q_path[None, :], axis=-1)
+    # Fewest segments first, then least travel (travel < 1e3 rad: the hop term dominates).
+    score = [jnp.zeros((), q_path.dtype)]
+    pred = [jnp.int32(0)]
+    for j in range(1, P):
+        cand = jnp.stack([score[i] + 1e3 + travel_m[i, j] for i in range(j)])
+        cand = jnp.where(ok_m[:j, j], cand, jnp.inf)
+        pred.append(jnp.argmin(cand).astype(jnp.int32))
+        score.append(jnp.min(cand))
+    score, pred = jnp.stack(score), jnp.stack(pred)
+    last = count - 1
+    reached = jnp.isfinite(score[last])
+    # Walk back from the goal: at most P nodes.
+    seq = [last]
+    for _ in range(P - 1):
+        v = seq[-1]
+        seq.append(jnp.where(v > 0, pred[v], 0))
+    seq = jnp.stack(seq)  # goal ... start, then start repeated
+    m = jnp.argmax(seq == 0).astype(jnp.int32) + 1  # nodes on the shortcut path
+    fits = reached & (m <= C)
+    order = jnp.clip(m - 1 - jnp.arange(C), 0, P - 1)  # start first
+    idx = jnp.where(jnp.arange(C) < m, seq[order], last)
+    q_nodes = q_path[idx]
+    reps = jax.vmap(lambda qa, qb: segment_report(robot, cam, view, qa, qb,
+                                                  segment(robot, cfg.waypoint_scheme, qa, qb, cfg), cfg))(
+        q_nodes[:-1], q_nodes[1:])
+    used = jnp.arange(C - 1) < m - 1
+    seg_ok = (reps.min_margin >= 0) & reps.limits_ok
+    if cfg.max_frames:
+        seg_ok = seg_ok & ~(reps.min_margin_frames < 0)
+    found = fits & jnp.all(seg_ok | ~used)
+    seg_margin = jnp.where(used, reps.min_margin, jnp.inf)
+    duration = jnp.sum(jnp.where(used, reps.duration_s, 0.0))
+    travel = jnp.sum(jnp.where(used, jnp.linalg.norm(q_nodes[1:] - q_nodes[:-1], axis=-1), 0.0))
+    return found, q_nodes, jnp.where(fits, m, 2).astype(jnp.int32), seg_margin, duration, travel
+
+
+def _completion(found, nodes, count, branch, seg_margin, duration, travel, n_nodes, n_edges, path_wp):
+    return Completion(found, nodes, count, branch.astype(jnp.int32), seg_margin, duration, travel,
+                      n_nodes.astype(jnp.int32), n_edges.astype(jnp.int32), path_wp.astype(jnp.int32))
+
+
+def _servo_poses(robot, servo_q, steps_used, M: int):
+    """``M`` configurations of the servo path at evenly spaced steps strictly inside it."""
+    f = jnp.arange(1, M + 1, dtype=servo_q.dtype) / (M + 1)
+    idx = jnp.clip(jnp.round(f * steps_used).astype(jnp.int32), 0, servo_q.shape[0] - 1)
+    return servo_q[idx]
+
+
+def branch_waypoints(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
+                     servo_q: Array, steps_used: Array) -> Completion:
+    """Branch-aware waypoints on the servo path ``servo_q`` ``(steps + 1, n)`` (jittable).
+
+    ``2**max_depth - 1`` camera poses at evenly spaced steps (as many as the paper's waypoints); each pose's 8 IK branches
+    (nearest the servo's own values by whole turns) form a layer; the start and the valid goal
+    branches close the chain; the least-travel chain of passing segments is then shortcut.
+    """
+    q0 = jnp.asarray(scenario.q_initial)
+    dt, n = q0.dtype, q0.shape[0]
+    view = prepare_view(robot, scenario.T_ee_cam, scenario.T_base_obj(robot), scenario.points_obj)
+    M = 2**cfg.max_depth - 1
+    q_servo = _servo_poses(robot, servo_q, steps_used, M)  # (M, n)
+    seen = jax.vmap(lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
+    sols = jax.vmap(lambda q: ik(robot, fk(robot, q), q_ref=q))(q_servo)
+    layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, 8, n)), sols.q, direct.q_goal[None]])  # (M + 2, 8, n)
+    layers_ok = jnp.concatenate([(jnp.arange(8) == 0)[None], sols.valid & seen[:, None], direct.branch_valid[None]])
+    qa = jnp.broadcast_to(layers_q[:-1, :, None], (M + 1, 8, 8, n)).reshape(-1, n)
+    qb = jnp.broadcast_to(layers_q[1:, None, :], (M + 1, 8, 8, n)).reshape(-1, n)
+    edge_ok = _segments_check(robot, cam, view, cfg, qa, qb, cfg.roadmap.edge_samples)
+    edge_ok = edge_ok.reshape(M + 1, 8, 8) & layers_ok[:-1, :, None] & layers_ok[1:, None, :]
+    w = jnp.where(edge_ok, jnp.linalg.norm(layers_q[1:, None] - layers_q[:-1, :, None], axis=-1), jnp.inf)
+    cost = jnp.where(jnp.arange(8) == 0, 0.0, jnp.inf).astype(dt)
+    back = []
+    for lay in range(M + 1):  # forward: cost of the best chain to each branch of the next layer
+        c = cost[:, None] + w[lay]
+        back.append(jnp.argmin(c, axis=0).astype(jnp.int32))
+        cost = jnp.min(c, axis=0)
+    b_goal = jnp.argmin(cost).astype(jnp.int32)
+    chained = jnp.isfinite(cost[b_goal])
+    picks = [b_goal]
+    for lay in range(M, -1, -1):
+        picks.append(back[lay][picks[-1]])
+    picks = jnp.stack(picks[::-1])  # (M + 2,) branch per layer, start first
+    q_path = layers_q[jnp.arange(M + 2), picks]
+    count = jnp.where(chained, M + 2, 2)
+    S = max(cfg.samples // PAIR_DIV, cfg.roadmap.edge_samples)
+    found, nodes, used, seg_margin, duration, travel = _finish(
+        robot, cam, view, cfg, q_path, count, lambda a, b: _segments_check(robot, cam, view, cfg, a, b, S))
+    return _completion(chained & found, nodes, used, b_goal, seg_margin, duration, travel,
+                       jnp.sum(layers_ok), jnp.sum(edge_ok), jnp.where(chained, M, -1))
+
+
+def _unit(v):
+    return v / jnp.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def sample_views(key, scenario: Scenario, cfg: PlanConfig, K: int) -> Array:
+    """``K`` camera poses ``T_cam_obj`` ``(K, 4, 4)`` around the target: distance and direction
+    between the start and goal views' (a random fraction along the arc), directions strayed
+    by ``spread * SPREAD_LEVELS`` in turn, distances log-normal by ``distance_spread``, the
+    optical axis at the target's centre (jittered by a tenth of its radius), the roll near
+    the start's and goal's. Not every pose sees the target: the caller checks."""
+    rc = cfg.roadmap
+    pts = jnp.asarray(scenario.points_obj)
+    dt = pts.dtype
+    centre = jnp.mean(pts, axis=0)
+    radius = jnp.max(jnp.linalg.norm(pts - centre, axis=-1))
+    T_oc = jnp.stack([se3.inverse(jnp.asarray(scenario.T_cam_obj_initial)), se3.inverse(jnp.asarray(scenario.T_cam_obj_goal))])
+    p_ends = T_oc[:, :3, 3] - centre
+    r_ends = jnp.linalg.norm(p_ends, axis=-1)
+    u_ends = p_ends / r_ends[:, None]
+    x_ends = T_oc[:, :3, 0]
+    k_t, k_dir, k_r, k_aim, k_roll = jax.random.split(key, 5)
+    t = jax.random.uniform(k_t, (K, 1), dt)
+    levels = jnp.asarray(SPREAD_LEVELS, dt)[jnp.arange(K) % len(SPREAD_LEVELS)][:, None]
+    base = _unit((1 - t) * u_ends[0] + t * u_ends[1] + 1e-6)
+    u = _unit(base + rc.spread * levels * jax.random.normal(k_dir, (K, 3), dt))
+    r = ((1 - t) * r_ends[0] + t * r_ends[1]) * jnp.exp(rc.distance_spread * jax.random.normal(k_r, (K, 1), dt))
+    p = centre + r * u
+    z = _unit(centre + 0.1 * radius * jax.random.normal(k_aim, (K, 3), dt) - p)
+    # Rolls near the ends' for most views, any roll for some: a wrist at its limit unwinds the
+    # other way round only through views rolled far from both ends.
+    roll_levels = jnp.asarray(ROLL_LEVELS, dt)[(jnp.arange(K) // len(SPREAD_LEVELS)) % len(ROLL_LEVELS)][:, None]
+    hint = (1 - t) * x_ends[0] + t * x_ends[1] + roll_levels * jax.random.normal(k_roll, (K, 3), dt)
+    x = _unit(hint - jnp.sum(hint * z, axis=-1, keepdims=True) * z)
+    y = jnp.cross(z, x)
+    R = jnp.stack([x, y, z], axis=-1)
+    T_obj_cam = jax.vmap(se3.make_transform)(R, p)
+    return jax.vmap(se3.inverse)(T_obj_cam)
+
+
+def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
+            servo_q: Array, steps_used: Array) -> Completion:
+    """The visibility roadmap of one task (jittable): see the module notes.
+
+    ``2 * nodes`` views are drawn (``sample_views``) and solved for all their IK branches; with
+    the servo path's configurations, ``nodes`` of the in-limit branches of views that see the
+    target are kept at random, beside the start and the 8 goal branches. Each node is joined to
+    its ``neighbors`` nearest, and the start and goal branches to ``2 * neighbors``.
+    """
+    rc = cfg.roadmap
+    q0 = jnp.asarray(scenario.q_initial)
+    dt, n = q0.dtype, q0.shape[0]
+    T_base_obj = scenario.T_base_obj(robot)
+    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    key = jax.random.fold_in(jax.random.key(jnp.asarray(rc.seed, jnp.uint32)), task_hash(scenario))
+    k_views, k_pick = jax.random.split(key)
+    T_cam_obj = sample_views(k_views, scenario, cfg, 2 * rc.nodes)
+    seen = jax.vmap(lambda T: pose_margin(cam, T, scenario.points_obj, cfg.border_px) >= 0)(T_cam_obj)
+    T_flange = jax.vmap(lambda T: se3.goal_flange_pose(T_base_obj, T, scenario.T_ee_cam))(T_cam_obj)
+    sols = jax.vmap(lambda T: ik(robot, T, q_ref=q0))(T_flange)
+    q_servo = _servo_poses(robot, servo_q, steps_used, min(rc.nodes, 32))
+    servo_ok = within_limits(robot, q_servo) & jax.vmap(
+        lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
+    q_cand = jnp.concatenate([sols.q.reshape(-1, n), q_servo])
+    ok_cand = jnp.concatenate([(sols.valid & seen[:, None]).reshape(-1), servo_ok])
+    ok_cand = ok_cand & jnp.all(jnp.isfinite(q_cand), axis=-1)
+    # ``nodes`` of the good candidates, at random (noise in [0, 1) below the validity bit).
+    score = ok_cand.astype(dt) + jax.random.uniform(k_pick, ok_cand.shape, dt)
+    _, chosen = jax.lax.top_k(score, rc.nodes)
+    q_nodes = jnp.concatenate([q0[None], direct.q_goal, q_cand[chosen]])  # (V, n): start, 8 goals, samples
+    valid = jnp.concatenate([jnp.ones((1,), bool), direct.branch_valid, ok_cand[chosen]])
+    V = q_nodes.shape[0]
+    D = jnp.linalg.norm(q_nodes[:, None] - q_nodes[None, :], axis=-1)
+    pair = valid[:, None] & valid[None, :] & (D > 1e-6)  # distinct valid nodes (IK may repeat one)
+    D = jnp.where(pair, D, jnp.inf)
+    k = min(rc.neighbors, V - 1)
+    k_end = min(2 * rc.neighbors, V - 1)
+    _, nbr = jax.lax.top_k(-D, k)  # (V, k) nearest
+    _, nbr_end = jax.lax.top_k(-D[:9], k_end)  # (9, k_end): the start and goal branches reach further
+    src = jnp.concatenate([jnp.repeat(jnp.arange(V), k), jnp.repeat(jnp.arange(9), k_end)])
+    dst = jnp.concatenate([nbr.reshape(-1), nbr_end.reshape(-1)])
+    # Each joined pair once (a neighbour list often holds a node whose list holds it back), the
+    # shortest first where they exceed the capacity: three quarters of the listed edges.
+    listed = jnp.zeros((V, V), bool).at[src, dst].set(True)
+    upper = (listed | listed.T) & jnp.isfinite(D) & (jnp.arange(V)[:, None] < jnp.arange(V)[None, :])
+    E = (3 * src.shape[0]) // 4
+    _, flat = jax.lax.top_k(jnp.where(upper, -D, -jnp.inf).reshape(-1), E)
+    ea, eb = flat // V, flat % V
+    ok = _segments_check(robot, cam, view, cfg, q_nodes[ea], q_nodes[eb], rc.edge_samples)
+    ok = ok & upper[ea, eb]
+    A = jnp.zeros((V, V), bool).at[ea, eb].set(ok)
+    A = A | A.T  # joint-space segments are checked one way and used both ways
+    W = jnp.where(A, D, jnp.inf)
+    # Bellman-Ford, pulling over the dense edge matrix until nothing improves (fixed shapes).
+    dist0 = jnp.where(jnp.arange(V) == 0, 0.0, jnp.inf).astype(dt)
+
+    def body(state):
+        dist, _, it = state
+        new = jnp.minimum(dist, jnp.min(dist[:, None] + W, axis=0))
+        return new, jnp.any(new < dist), it + 1
+
+    dist, _, _ = jax.lax.while_loop(lambda s: s[1] & (s[2] < V), body, (dist0, jnp.asarray(True), jnp.int32(0)))
+    pred = jnp.argmin(dist[:, None] + W, axis=0).astype(jnp.int32)
+    goal_cost = jnp.where((jnp.arange(V) >= 1) & (jnp.arange(V) <= 8), dist, jnp.inf)
+    t = jnp.argmin(goal_cost).astype(jnp.int32)
+    connected = jnp.isfinite(goal_cost[t])
+    # Walk back from the goal (at most V nodes), then keep ``path_nodes`` of the path's nodes,
+    # evenly spaced along it, for the shortcut (their pairs are checked, not only neighbours).
+    def back(v, _):
+        u = jnp.where(v > 0, pred[v], 0)
+        return u, u
+
+    _, seq = jax.lax.scan(back, t, None, length=V - 1)
+    seq = jnp.concatenate([t[None], seq])  # goal ... start, then the start repeated
+    m = jnp.argmax(seq == 0).astype(jnp.int32) + 1  # nodes on the graph path
+    P = rc.path_nodes
+    pos = jnp.round(jnp.arange(P, dtype=dt) * ((m - 1).astype(dt) / (P - 1))).astype(jnp.int32)  # 0 .. m - 1
+    path = seq[m - 1 - pos]  # start first, goal last
+    short = connected
+    q_path = q_nodes[path]
+    S = max(cfg.samples // PAIR_DIV, rc.edge_samples)
+    found, nodes, used, seg_margin, duration, travel = _finish(
+        robot, cam, view, cfg, q_path, jnp.where(short, P, 2),
+        lambda a, b: _segments_check(robot, cam, view, cfg, a, b, S))
+    return _completion(short & found, nodes, used, t - 1, seg_margin, duration, travel,
+                       jnp.sum(valid), jnp.sum(A) // 2, jnp.where(short, m - 2, -1))
+
+
+def not_run(scenario: Scenario, cfg: PlanConfig) -> Completion:
+    """A stage that did not run (nothing found, no graph)."""
+    q0 = jnp.asarray(scenario.q_initial)
+    C = 2**cfg.max_depth + 1
+    zero = jnp.zeros((), q0.dtype)
+    return Completion(jnp.asarray(False), jnp.broadcast_to(q0, (C, q0.shape[0])), jnp.int32(2), jnp.int32(0),
+                      jnp.full((C - 1,), jnp.inf, q0.dtype), zero, zero, jnp.int32(0), jnp.int32(0), jnp.int32(-1))
