@@ -166,3 +166,44 @@ def overhead_task(eye_offset, roll, focal_mm=3.0):
 #: Goal-camera offsets and rolls of ``overhead_task`` (found by a seeded search).
 WAYPOINT_CASE = ([-0.001, -0.262, 0.374], -1.677)  # needs 1 waypoint
 DIRECT_CASE = ([0.0, 0.15, 0.33], -0.5)  # a direct move
+
+
+def np_fk_batch(robot: jv.Robot, qs) -> np.ndarray:
+    """``np_fk`` of many configurations ``(S, n)`` -> ``(S, 4, 4)`` (the same DH products, batched)."""
+    qs = np.asarray(qs, dtype=np.float64)
+    d, a = np.asarray(robot.d, np.float64), np.asarray(robot.a, np.float64)
+    off = np.asarray(robot.offset, np.float64)
+    T = np.broadcast_to(np.asarray(robot.T_base, np.float64), (qs.shape[0], 4, 4))
+    for i, alpha in enumerate(robot.alpha):
+        th = qs[:, i] + off[i]
+        c, s = np.cos(th), np.sin(th)
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        A = np.zeros((qs.shape[0], 4, 4))
+        A[:, 0] = np.stack([c, -s * ca, s * sa, a[i] * c], -1)
+        A[:, 1] = np.stack([s, c * ca, -c * sa, a[i] * s], -1)
+        A[:, 2] = [0.0, sa, ca, d[i]]
+        A[:, 3] = [0.0, 0.0, 0.0, 1.0]
+        T = T @ A
+    return T @ np.asarray(robot.T_tool, np.float64)
+
+
+def np_plan_check(robot: jv.Robot, cam, sc, waypoints, n_segments: int, samples: int, border_px: float):
+    """A plan's joint-linear segments in float64 numpy at ``samples`` per segment: ``(least margin
+    px from the border, every sample within the joint limits)``. Pinhole projection of the
+    target points, ``-inf`` where one is within 1 cm of the camera plane or behind it."""
+    wp = np.asarray(waypoints, np.float64)[: n_segments + 1]
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    qs = np.concatenate([wp[k] + s * (wp[k + 1] - wp[k]) for k in range(n_segments)])
+    lo, hi = np.asarray(robot.qlim, np.float64).T
+    limits = bool(((qs >= lo - 1e-12) & (qs <= hi + 1e-12)).all())
+    T_ee_cam = np.asarray(sc.T_ee_cam, np.float64)
+    T_base_obj = np_fk(robot, sc.q_initial) @ T_ee_cam @ np.asarray(sc.T_cam_obj_initial, np.float64)
+    T_cam_obj = np.linalg.inv(np_fk_batch(robot, qs) @ T_ee_cam) @ T_base_obj
+    pts = np.asarray(sc.points_obj, np.float64)
+    p = np.einsum("sij,nj->sni", T_cam_obj[:, :3, :3], pts) + T_cam_obj[:, None, :3, 3]
+    z = p[..., 2]
+    u = float(cam.fx) * p[..., 0] / z + float(cam.cx)
+    v = float(cam.fy) * p[..., 1] / z + float(cam.cy)
+    b, W, H = float(border_px), float(cam.width), float(cam.height)
+    m = np.minimum.reduce([u - b, W - b - u, v - b, H - b - v])
+    return float(np.where(z > 0.01, m, -np.inf).min()), limits

@@ -9,6 +9,8 @@ roadmap on what they leave (``PlanConfig.roadmap``), each on full blocks again.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 
@@ -16,7 +18,7 @@ from jaxvis.batch.pool import BLOCK, Pool, built_once, concat, local_devices, pa
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import evaluate_direct
 from jaxvis.planning.planner import Plan, WaypointStage, assemble, rescue, waypoint_stage
-from jaxvis.planning.problem import PlanConfig, Scenario
+from jaxvis.planning.problem import PlanConfig, RoadmapConfig, Scenario
 from jaxvis.planning.roadmap import branch_waypoints, roadmap
 from jaxvis.planning.status import RESCUABLE, Method, Status
 from jaxvis.vision.camera import Camera
@@ -31,23 +33,34 @@ def _stage_fns(robot, cam, cfg):
     return built_once(("plan", jax.tree_util.tree_structure((robot, cam, cfg))), _build_stage_fns)
 
 
+def _paper_config(cfg: PlanConfig) -> PlanConfig:
+    """``cfg`` as the paper's stages see it: they never read ``roadmap``, so one setting of it
+    stands for all, and every roadmap setting shares their executables (the roadmap's own
+    settings travel beside it, to the completion stages only)."""
+    return dataclasses.replace(cfg, roadmap=RoadmapConfig())
+
+
 def _build_stage_fns():
-    def full(robot, cam, sc, cfg, direct):
+    # Every program takes the roadmap's settings last (the pool's extra constant); the paper's
+    # stages ignore them.
+    def full(robot, cam, sc, cfg, direct, _roadmap_cfg):
         stage = waypoint_stage(robot, cam, sc, cfg, direct)
         return assemble(robot, cam, sc, cfg, direct, stage), stage.servo.q, stage.servo.steps_used
 
     def completion(stage_fn, method):
-        def fn(robot, cam, sc, cfg, direct, p, servo_q, steps):
+        def fn(robot, cam, sc, cfg, direct, p, servo_q, steps, roadmap_cfg):
+            cfg = dataclasses.replace(cfg, roadmap=roadmap_cfg)
             return rescue(p, stage_fn(robot, cam, sc, cfg, direct, servo_q, steps), direct, method)
-        return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, None, 0, 0, 0, 0)))
+        return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, None, 0, 0, 0, 0, None)))
 
-    def direct_only(robot, cam, sc, cfg, direct):
+    def direct_only(robot, cam, sc, cfg, direct, _roadmap_cfg):
         # The servo is not run: a plan from the direct stage (or a failure status).
         return assemble(robot, cam, sc, cfg, direct, WaypointStage.not_run(sc, cfg))
 
-    direct_fn = jax.jit(jax.vmap(evaluate_direct, in_axes=(None, None, 0, None)))
-    full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0)))
-    direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0)))
+    direct_fn = jax.jit(jax.vmap(lambda r, c, sc, cfg, _: evaluate_direct(r, c, sc, cfg),
+                                 in_axes=(None, None, 0, None, None)))
+    full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0, None)))
+    direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0, None)))
     return direct_fn, full_fn, direct_plan_fn, {Method.BRANCH_WAYPOINTS: completion(branch_waypoints, Method.BRANCH_WAYPOINTS),
                                                 Method.ROADMAP: completion(roadmap, Method.ROADMAP)}
 
@@ -68,8 +81,8 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
     """
     chunk, sc_np, _ = prepare(robot, cam, scenarios, cfg, chunk, "plan_batch")
     B = sc_np.q_initial.shape[0]
-    direct_fn, full_fn, direct_plan_fn, completion_fns = _stage_fns(robot, cam, cfg)
-    pool = Pool(local_devices(devices, "plan_batch"), robot, cam, cfg)
+    direct_fn, full_fn, direct_plan_fn, completion_fns = _stage_fns(robot, cam, _paper_config(cfg))
+    pool = Pool(local_devices(devices, "plan_batch"), robot, cam, _paper_config(cfg), cfg.roadmap)
 
     def _direct_stage(call, sc):
         direct = call(direct_fn, sc)

@@ -25,6 +25,8 @@ def _figure_sweep(s: dict, path: Path) -> None:
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
     ax[0].plot(x, [100 * v["success_rate"] for v in s["values"]], "o-", label="planned (direct or waypoints)")
     ax[0].plot(x, [100 * v["direct_rate"] for v in s["values"]], "s--", label="direct move")
+    if all("paper_success_rate" in v for v in s["values"]):
+        ax[0].plot(x, [100 * v["paper_success_rate"] for v in s["values"]], "^:", label="the paper's method alone")
     ax[0].set_ylabel("scenarios (%)")
     ax[0].set_ylim(0, 100)
     ax[0].legend(loc="best", fontsize=8)

@@ -12,6 +12,7 @@ import pytest
 import jaxvis as jv
 from jaxvis import Plan, RefineConfig, Refined, Status, plan_batch, refine_batch
 from jaxvis.paper import figures
+from jaxvis.planning.status import failing_waypoints
 
 pytestmark = pytest.mark.slow  # end to end: the full suite's, not the quick tier's
 
@@ -67,7 +68,7 @@ def test_never_worse_and_wider_on_barely_passing_plans(refined):
     assert gained.sum() >= 0.8 * (r.ceiling_px[wp] - r.margin_before_px[wp])[room].sum()
     assert np.median(gained) > 1.0
     # Plans without waypoints are copied through.
-    other = (plans.status != Status.WAYPOINTS) & (plans.status != Status.WAYPOINTS_EXHAUSTED)
+    other = (plans.status != Status.WAYPOINTS) & ~failing_waypoints(plans.status, plans.paper_status)
     for f in Plan._fields:
         a, b = getattr(plans, f)[other], getattr(r.plan, f)[other]
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f
@@ -99,8 +100,12 @@ def test_refined_and_rescued_plans_pass_a_ten_times_finer_independent_check(refi
         assert m >= 0, (i, m)
         assert m == pytest.approx(float(r.margin_after_px[i]), abs=1.0)
         assert int(r.plan.status[i]) in (Status.WAYPOINTS, Status.DIRECT)
-    # Rescued: were exhausted, now every segment passes.
-    assert (plans.status[r.rescued] == Status.WAYPOINTS_EXHAUSTED).all()
+    # Rescued: were exhausted (the paper's waypoints, which no later stage replaced), now every
+    # segment passes.
+    assert failing_waypoints(plans.status[r.rescued], plans.paper_status[r.rescued]).all()
+    # The completion stages' plans are refined like the paper's waypoint plans.
+    later = np.isin(plans.method, (jv.Method.BRANCH_WAYPOINTS, jv.Method.ROADMAP))
+    assert (r.moved & later).sum() >= 3
     assert (r.margin_after_px[r.rescued] >= 0).all()
 
 

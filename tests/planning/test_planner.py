@@ -70,12 +70,23 @@ def test_failure_statuses(jplan):
     far = dataclasses.replace(sc, T_cam_obj_goal=np.asarray(sc.T_cam_obj_goal).copy())
     far.T_cam_obj_goal[2, 3] += 2.0
     assert Status(int(jplan(robot, cam, far, CFG).status)) == Status.NO_IK
-    # A servo that is stopped early has not converged.
-    short = dataclasses.replace(CFG, servo=jv.ServoConfig(steps=5))
-    assert Status(int(jax.jit(plan)(robot, cam, sc, short).status)) == Status.SERVO_FAILED
-    # No splitting allowed: the waypoint search is exhausted at once.
-    flat = dataclasses.replace(CFG, max_depth=0)
+    # The paper's method alone (no completion stages): a servo that is stopped early has not
+    # converged; with no splitting allowed the waypoint search is exhausted at once.
+    paper = dataclasses.replace(CFG, roadmap=jv.RoadmapConfig(branch_waypoints=False, roadmap=False))
+    short = dataclasses.replace(paper, servo=jv.ServoConfig(steps=5))
+    p = jax.jit(plan)(robot, cam, sc, short)
+    assert Status(int(p.status)) == Status.SERVO_FAILED and int(p.method) == jv.Method.NONE
+    flat = dataclasses.replace(paper, max_depth=0)
     assert Status(int(jax.jit(plan)(robot, cam, sc, flat).status)) == Status.WAYPOINTS_EXHAUSTED
+    # With them, the paper's verdict stays readable, and a later stage plans despite the servo
+    # (with max_depth 0, no room for a waypoint, nothing can: NO_PATH_FOUND).
+    p = jax.jit(plan)(robot, cam, sc, dataclasses.replace(short, roadmap=CFG.roadmap))
+    assert Status(int(p.paper_status)) == Status.SERVO_FAILED
+    assert Status(int(p.status)) == Status.WAYPOINTS
+    assert int(p.method) in (jv.Method.BRANCH_WAYPOINTS, jv.Method.ROADMAP)
+    p = jax.jit(plan)(robot, cam, sc, dataclasses.replace(flat, roadmap=CFG.roadmap))
+    assert Status(int(p.paper_status)) == Status.WAYPOINTS_EXHAUSTED
+    assert Status(int(p.status)) == Status.NO_PATH_FOUND and int(p.method) == jv.Method.NONE
     # Non-finite input, inside batched code, is a status, not an exception.
     bad = dataclasses.replace(sc, q_initial=np.full(6, np.nan))
     assert Status(int(jplan(robot, cam, bad, CFG).status)) == Status.INVALID

@@ -133,6 +133,15 @@ def test_study_rows_summary_and_identity_across_chunks(reference, tmp_path):
     margin = ref["min_margin_px"].to_numpy()
     assert (margin[ok] >= 0).all() and s["margin_px"]["min"] == pytest.approx(margin[ok].min())
     assert np.isnan(margin[st == "SERVO_FAILED"]).all()
+    # Which stage planned each row; the paper's own verdict beside it.
+    method = ref["method"].to_numpy(zero_copy_only=False)
+    paper = ref["paper_status"].to_numpy(zero_copy_only=False)
+    assert sum(s["method_counts"].values()) == int(ok.sum())
+    assert set(method[ok]) <= {"direct", "waypoints", "branch_waypoints", "roadmap"}
+    assert (method[st == "DIRECT"] == "direct").all() and (paper[st == "DIRECT"] == "DIRECT").all()
+    later = np.isin(method, ["branch_waypoints", "roadmap"])
+    assert np.isin(paper[later], ["WAYPOINTS_EXHAUSTED", "SERVO_FAILED"]).all()
+    assert (ref["roadmap_nodes"].to_numpy()[~np.isin(paper, ["WAYPOINTS_EXHAUSTED", "SERVO_FAILED"])] == 0).all()
     m = study.read_manifest(out)
     assert m["complete"] and m["completed"] == ["chunk-000000.parquet"] and m["config_hash"]
     assert {"jaxvis", "jax", "pyarrow"} <= set(m["versions"]) and m["devices"]["processes"] == 1
@@ -283,7 +292,8 @@ def test_refine_and_certify_add_columns_and_summary(reference, tmp_path):
     assert (col("refined_min_margin_px")[wp] >= col("min_margin_px")[wp]).all()
     assert (col("refined_min_margin_px")[wp] <= col("margin_ceiling_px")[wp] + 1e-3).all()
     changed = status != after
-    assert set(zip(status[changed], after[changed])) <= {("WAYPOINTS", "DIRECT"), ("WAYPOINTS_EXHAUSTED", "WAYPOINTS")}
+    assert set(zip(status[changed], after[changed])) <= {("WAYPOINTS", "DIRECT"), ("WAYPOINTS_EXHAUSTED", "WAYPOINTS"),
+                                                         ("NO_PATH_FOUND", "WAYPOINTS")}
     has = np.isin(after, ["DIRECT", "WAYPOINTS"])
     assert not col("certified")[~has].any()
     no_path = np.isin(after, ["NO_IK", "NOT_VISIBLE_AT_ENDS", "INVALID", "SERVO_FAILED"])
