@@ -160,7 +160,7 @@ def _completion(found, nodes, count, branch, seg_margin, duration, travel, n_nod
                       n_nodes.astype(jnp.int32), n_edges.astype(jnp.int32), path_wp.astype(jnp.int32))
 
 
-def _servo_poses(robot, servo_q, steps_used, M: int):
+def _servo_poses(servo_q, steps_used, M: int):
     """``M`` configurations of the servo path at evenly spaced steps strictly inside it."""
     f = jnp.arange(1, M + 1, dtype=servo_q.dtype) / (M + 1)
     idx = jnp.clip(jnp.round(f * steps_used).astype(jnp.int32), 0, servo_q.shape[0] - 1)
@@ -179,7 +179,7 @@ def branch_waypoints(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanCon
     dt, n = q0.dtype, q0.shape[0]
     view = prepare_view(robot, scenario.T_ee_cam, scenario.T_base_obj(robot), scenario.points_obj)
     M = 2**cfg.max_depth - 1
-    q_servo = _servo_poses(robot, servo_q, steps_used, M)  # (M, n)
+    q_servo = _servo_poses(servo_q, steps_used, M)  # (M, n)
     seen = jax.vmap(lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
     sols = jax.vmap(lambda q: ik(robot, fk(robot, q), q_ref=q))(q_servo)
     layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, 8, n)), sols.q, direct.q_goal[None]])  # (M + 2, 8, n)
@@ -269,7 +269,7 @@ def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dire
     seen = jax.vmap(lambda T: pose_margin(cam, T, scenario.points_obj, cfg.border_px) >= 0)(T_cam_obj)
     T_flange = jax.vmap(lambda T: se3.goal_flange_pose(T_base_obj, T, scenario.T_ee_cam))(T_cam_obj)
     sols = jax.vmap(lambda T: ik(robot, T, q_ref=q0))(T_flange)
-    q_servo = _servo_poses(robot, servo_q, steps_used, min(rc.nodes, 32))
+    q_servo = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
     servo_ok = within_limits(robot, q_servo) & jax.vmap(
         lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
     q_cand = jnp.concatenate([sols.q.reshape(-1, n), q_servo])
@@ -335,12 +335,3 @@ def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dire
         lambda a, b: _segments_check(robot, cam, view, cfg, a, b, S))
     return _completion(short & found, nodes, used, t - 1, seg_margin, duration, travel,
                        jnp.sum(valid), jnp.sum(A) // 2, jnp.where(short, m - 2, -1))
-
-
-def not_run(scenario: Scenario, cfg: PlanConfig) -> Completion:
-    """A stage that did not run (nothing found, no graph)."""
-    q0 = jnp.asarray(scenario.q_initial)
-    C = 2**cfg.max_depth + 1
-    zero = jnp.zeros((), q0.dtype)
-    return Completion(jnp.asarray(False), jnp.broadcast_to(q0, (C, q0.shape[0])), jnp.int32(2), jnp.int32(0),
-                      jnp.full((C - 1,), jnp.inf, q0.dtype), zero, zero, jnp.int32(0), jnp.int32(0), jnp.int32(-1))
