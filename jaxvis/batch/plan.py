@@ -17,10 +17,17 @@ import numpy as np
 from jaxvis.batch.pool import BLOCK, Pool, built_once, concat, local_devices, pad, prepare, take
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import evaluate_direct
-from jaxvis.planning.planner import Plan, WaypointStage, assemble, rescue, waypoint_stage
+from jaxvis.planning.planner import (
+    COMPLETION_STAGES,
+    Plan,
+    WaypointStage,
+    assemble,
+    completion_stages,
+    rescue,
+    waypoint_stage,
+)
 from jaxvis.planning.problem import PlanConfig, RoadmapConfig, Scenario
-from jaxvis.planning.roadmap import branch_waypoints, roadmap
-from jaxvis.planning.status import RESCUABLE, Method, Status
+from jaxvis.planning.status import RESCUABLE, Status
 from jaxvis.vision.camera import Camera
 
 #: Tasks per call of the completion stages (branch waypoints, roadmap), whatever ``chunk``.
@@ -61,8 +68,7 @@ def _build_stage_fns():
                                  in_axes=(None, None, 0, None, None)))
     full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0, None)))
     direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0, None)))
-    return direct_fn, full_fn, direct_plan_fn, {Method.BRANCH_WAYPOINTS: completion(branch_waypoints, Method.BRANCH_WAYPOINTS),
-                                                Method.ROADMAP: completion(roadmap, Method.ROADMAP)}
+    return direct_fn, full_fn, direct_plan_fn, {m: completion(fn, m) for m, fn in COMPLETION_STAGES}
 
 
 def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 256,
@@ -150,9 +156,7 @@ def _complete(plans: Plan, parts: list, sc_np, pool: Pool, fns: dict, cfg: PlanC
     rows = np.concatenate([e[0] for e in kept])
     direct, q, k = (concat([e[i] for e in kept]) for i in (1, 2, 3))
     sub_plans, sub_sc = take(plans, rows), take(sc_np, rows)
-    stages = [m for m, on in ((Method.BRANCH_WAYPOINTS, cfg.roadmap.branch_waypoints),
-                              (Method.ROADMAP, cfg.roadmap.roadmap)) if on]
-    for method in stages:
+    for method, _ in completion_stages(cfg):
         todo = np.nonzero(np.isin(sub_plans.status, RESCUABLE))[0]
         if not todo.size:
             break

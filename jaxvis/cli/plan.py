@@ -15,7 +15,7 @@ from jaxvis.analysis.refine import RefineConfig, refine_plan
 from jaxvis.batch.pool import built_once
 from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_config, scenario
 from jaxvis.paper import figures
-from jaxvis.planning.planner import Plan, plan
+from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
 from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
 
 
@@ -65,8 +65,9 @@ def _stages(p: Plan, cfg) -> list:
     if paper in (Status.WAYPOINTS, *RESCUABLE):
         out.append(("waypoints", "plan" if paper == Status.WAYPOINTS else paper.name))
     if paper in RESCUABLE:
-        for m, on in ((Method.BRANCH_WAYPOINTS, cfg.roadmap.branch_waypoints), (Method.ROADMAP, cfg.roadmap.roadmap)):
-            if not on:
+        on = {m for m, _ in completion_stages(cfg)}
+        for m, _ in COMPLETION_STAGES:
+            if m not in on:
                 out.append((m.name.lower(), "off"))
             elif method == m:
                 out.append((m.name.lower(), "plan"))

@@ -147,12 +147,19 @@ def plan(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig) -> Plan
     direct = evaluate_direct(robot, cam, scenario, cfg)
     stage = waypoint_stage(robot, cam, scenario, cfg, direct)
     p = assemble(robot, cam, scenario, cfg, direct, stage)
-    servo_q, steps = stage.servo.q, stage.servo.steps_used
-    if cfg.roadmap.branch_waypoints:
-        p = rescue(p, branch_waypoints(robot, cam, scenario, cfg, direct, servo_q, steps), direct, Method.BRANCH_WAYPOINTS)
-    if cfg.roadmap.roadmap:
-        p = rescue(p, roadmap(robot, cam, scenario, cfg, direct, servo_q, steps), direct, Method.ROADMAP)
+    for method, stage_fn in completion_stages(cfg):
+        p = rescue(p, stage_fn(robot, cam, scenario, cfg, direct, stage.servo.q, stage.servo.steps_used), direct, method)
     return finalize(p, cfg)
+
+
+#: The completion stages in the order they run; each is switched by the ``RoadmapConfig`` field
+#: of its method's name (``branch_waypoints``, ``roadmap``).
+COMPLETION_STAGES = ((Method.BRANCH_WAYPOINTS, branch_waypoints), (Method.ROADMAP, roadmap))
+
+
+def completion_stages(cfg: PlanConfig) -> list:
+    """``[(method, stage function)]`` of the completion stages ``cfg`` switches on, in order."""
+    return [(m, fn) for m, fn in COMPLETION_STAGES if getattr(cfg.roadmap, m.name.lower())]
 
 
 def rescue(p: Plan, comp: Completion, direct: DirectResult, method: int) -> Plan:
