@@ -43,6 +43,12 @@ Figures: the 2-core development machine, float32, ``jaxvis bench``.
 9. **Keep a constant's numbers runtime values.** A robot closed over as a constant lets XLA fold
    its numbers into the solve, which then fuses worse (IK 5.5 -> 7.8 M poses/s with
    ``lax.optimization_barrier`` on the robot) and folds ``keep``'s runtime one away.
+10. **Materialize what a reduction reads: ``materialize``.** XLA CPU fuses a reduction's
+    producer into the reduction's loop, and that loop runs the whole per-sample kernel as
+    scalar code; given a second user, the producer becomes a loop of its own that vectorizes,
+    and the reduction reads its buffer. The roadmap's edge check (FK + 8 projections per
+    sample, min over 16 samples a segment, 64 tasks x 1476 edges): 3.1 -> 0.6 ms a task. ``keep``
+    does not do it: its divide has one user, the reduction, and fuses into it.
 """
 
 from __future__ import annotations
@@ -62,6 +68,14 @@ def keeper(like):
         return None if x is None else x / one
 
     return keep
+
+
+def materialize(x):
+    """``x`` (an array read by a reduction) computed in a loop of its own (rule 10): divided by a
+    runtime 1 made from its own first element, which gives it the second user. Exact; a
+    non-finite first element is read as 0 so the one stays 1."""
+    x0 = jnp.ravel(x)[0]
+    return x / (1.0 + 0.0 * jnp.where(jnp.isfinite(x0), x0, 0.0))
 
 
 def ident(x):

@@ -166,3 +166,27 @@ def test_wrap_angle_is_half_open():
     w = np.asarray(_xla.wrap_angle(x))
     assert (w > -np.pi).all() and (w <= np.pi + 1e-15).all()
     np.testing.assert_allclose(np.cos(w), np.cos(np.asarray(x)), atol=1e-12)
+
+
+# --------------------------------------------------------------------------- rule 10: materialize
+
+
+def test_materialize_is_exact_whatever_its_first_element():
+    x = np.float32([[1.5, -2.25, np.inf], [np.nan, 3e-38, -0.0]])
+    for first in (1.5, np.inf, -np.inf, np.nan, 0.0):
+        y = x.copy()
+        y[0, 0] = first
+        out = np.asarray(jax.jit(_xla.materialize)(jnp.asarray(y)))
+        np.testing.assert_array_equal(out, y)  # nan where nan, signs and infinities kept
+        assert np.signbit(out[1, 2])
+
+
+def test_materialize_keeps_a_min_reduction_bitwise():
+    robot, cam = R32, CAM32
+    sc = jv.scenarios.random(robot, cam, 1, seed=5)
+    view = jv.vision.visibility.prepare_view(robot, sc.T_ee_cam[0], sc.T_base_obj(robot)[0], sc.points_obj[0])
+    q = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (4096, 6)), jnp.float32)
+    m = lambda q: jv.vision.visibility.min_margin_at(robot, cam, view, q, 10.0)
+    plain = jax.jit(lambda Q: jnp.min(jax.vmap(m)(Q).reshape(-1, 16), axis=1))(q)
+    kept = jax.jit(lambda Q: jnp.min(_xla.materialize(jax.vmap(m)(Q)).reshape(-1, 16), axis=1))(q)
+    np.testing.assert_array_equal(np.asarray(plain), np.asarray(kept))

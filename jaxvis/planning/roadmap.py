@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxvis._types import Array
+from jaxvis._xla import materialize
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.ik import ik
 from jaxvis.kinematics.robot import Robot, fk, within_limits
@@ -95,17 +96,18 @@ def _segments_check(robot, cam, view, cfg: PlanConfig, qa, qb, S: int):
     if cfg.waypoint_scheme == "sequential":  # one joint at a time: its own path, limits checked
         def one(a, b):
             seg = segment(robot, cfg.waypoint_scheme, a, b, cfg)
-            return jnp.all(jax.vmap(lambda si: (min_margin_at(robot, cam, view, seg.at(a, b, si), cfg.border_px) >= 0)
-                                    & within_limits(robot, seg.at(a, b, si)))(s))
-        return jax.vmap(one)(qa, qb)
-
-    # The other joint schemes move every joint in sync: the straight line, whatever the timing
-    # law, and inside the limits (a box) between in-limit ends. No Segment: its timing is not
-    # needed here and cost as much as the samples (2192 edges x 16 samples: 2.8 -> 1.5 ms).
-    # (Samples-major, (S, E) reduced over S, ran 4x slower under the batch vmap.)
-    def one(a, b):
-        return jnp.min(jax.vmap(lambda si: min_margin_at(robot, cam, view, a + si * (b - a), cfg.border_px))(s)) >= 0
-    return jax.vmap(one)(qa, qb)
+            return jax.vmap(lambda si: jnp.where(within_limits(robot, seg.at(a, b, si)),
+                                                 min_margin_at(robot, cam, view, seg.at(a, b, si), cfg.border_px),
+                                                 -jnp.inf))(s)
+    else:
+        # The other joint schemes move every joint in sync: the straight line, whatever the
+        # timing law, and inside the limits (a box) between in-limit ends. No Segment: its
+        # timing is not needed here and cost as much as the samples.
+        def one(a, b):
+            return jax.vmap(lambda si: min_margin_at(robot, cam, view, a + si * (b - a), cfg.border_px))(s)
+    # (E, S) margins in a loop of their own, then the minimum per edge (jaxvis._xla rule 10:
+    # fused into the reduction, the samples ran 5x slower).
+    return jnp.min(materialize(jax.vmap(one)(qa, qb)), axis=-1) >= 0
 
 
 def _finish(robot, cam, view, cfg: PlanConfig, q_path, count, ok_pairs_of) -> tuple:

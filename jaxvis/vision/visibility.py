@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxvis._types import Array
+from jaxvis._xla import materialize
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot, fk_links_rt
 from jaxvis.vision.camera import Camera, point_margin
@@ -136,7 +137,7 @@ def path_margins(
         valid = jnp.ones((S,), bool)
     idx = jnp.arange(S, dtype=jnp.int32)
     m = jax.vmap(lambda i: min_margin_at(robot, cam, view, q_at(i), border_px))(idx)
-    m = jnp.where(valid, m, jnp.inf)
+    m = jnp.where(valid, materialize(m), jnp.inf)  # jaxvis._xla rule 10
     m_block = jnp.min(m.reshape(nb, B), axis=1)
     min_margin = jnp.min(m_block)
     kb = jnp.argmax(m_block < 0).astype(jnp.int32)  # first violating block (0 if none)
