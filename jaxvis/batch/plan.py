@@ -17,15 +17,7 @@ import numpy as np
 from jaxvis.batch.pool import BLOCK, Pool, built_once, concat, local_devices, pad, prepare, take
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import evaluate_direct
-from jaxvis.planning.planner import (
-    COMPLETION_STAGES,
-    Plan,
-    WaypointStage,
-    assemble,
-    completion_stages,
-    rescue,
-    waypoint_stage,
-)
+from jaxvis.planning.planner import Plan, WaypointStage, assemble, rescue_all, waypoint_stage
 from jaxvis.planning.problem import PlanConfig, RoadmapConfig, Scenario
 from jaxvis.planning.status import RESCUABLE, Status
 from jaxvis.vision.camera import Camera
@@ -54,11 +46,9 @@ def _build_stage_fns():
         stage = waypoint_stage(robot, cam, sc, cfg, direct)
         return assemble(robot, cam, sc, cfg, direct, stage), stage.servo.q, stage.servo.steps_used
 
-    def completion(stage_fn, method):
-        def fn(robot, cam, sc, cfg, direct, p, servo_q, steps, roadmap_cfg):
-            cfg = dataclasses.replace(cfg, roadmap=roadmap_cfg)
-            return rescue(p, stage_fn(robot, cam, sc, cfg, direct, servo_q, steps), direct, method)
-        return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, None, 0, 0, 0, 0, None)))
+    def completion(robot, cam, sc, cfg, direct, p, servo_q, steps, roadmap_cfg):
+        cfg = dataclasses.replace(cfg, roadmap=roadmap_cfg)
+        return rescue_all(p, cfg, direct, servo_q, steps, robot, cam, sc)
 
     def direct_only(robot, cam, sc, cfg, direct, _roadmap_cfg):
         # The servo is not run: a plan from the direct stage (or a failure status).
@@ -68,7 +58,8 @@ def _build_stage_fns():
                                  in_axes=(None, None, 0, None, None)))
     full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0, None)))
     direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0, None)))
-    return direct_fn, full_fn, direct_plan_fn, {m: completion(fn, m) for m, fn in COMPLETION_STAGES}
+    completion_fn = jax.jit(jax.vmap(completion, in_axes=(None, None, 0, None, 0, 0, 0, 0, None)))
+    return direct_fn, full_fn, direct_plan_fn, completion_fn
 
 
 def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, chunk: int = 256,
@@ -87,7 +78,7 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
     """
     chunk, sc_np, _ = prepare(robot, cam, scenarios, cfg, chunk, "plan_batch")
     B = sc_np.q_initial.shape[0]
-    direct_fn, full_fn, direct_plan_fn, completion_fns = _stage_fns(robot, cam, _paper_config(cfg))
+    direct_fn, full_fn, direct_plan_fn, completion_fn = _stage_fns(robot, cam, _paper_config(cfg))
     pool = Pool(local_devices(devices, "plan_batch"), robot, cam, _paper_config(cfg), cfg.roadmap)
 
     def _direct_stage(call, sc):
@@ -135,17 +126,17 @@ def plan_batch(robot: Robot, cam: Camera, scenarios: Scenario, cfg: PlanConfig, 
             if cfg.roadmap.any_stage:
                 parts.append((idx, take(d, np.arange(idx.size)), np.asarray(q)[: idx.size], np.asarray(n)[: idx.size]))
         if parts:
-            plans = _complete(plans, parts, sc_np, pool, completion_fns, cfg)
+            plans = _complete(plans, parts, sc_np, pool, completion_fn)
     finally:
         pool.close()  # also on Ctrl-C: the device threads finish their call and stop
     return plans
 
 
-def _complete(plans: Plan, parts: list, sc_np, pool: Pool, fns: dict, cfg: PlanConfig) -> Plan:
-    """The completion stages on the paper method's failures, each on what the one before left;
-    then ``NO_PATH_FOUND`` for what none solved (as ``planner.finalize``). ``parts``: the servo
-    stage's blocks, ``(rows, direct results, servo path, servo steps)``; only the failures' rows
-    are kept (a servo path is ``steps + 1`` configurations a task)."""
+def _complete(plans: Plan, parts: list, sc_np, pool: Pool, fn) -> Plan:
+    """The completion stages (one program, ``planner.rescue_all``) on the paper method's
+    failures; then ``NO_PATH_FOUND`` for what none solved (as ``planner.finalize``). ``parts``:
+    the servo stage's blocks, ``(rows, direct results, servo path, servo steps)``; only the
+    failures' rows are kept (a servo path is ``steps + 1`` configurations a task)."""
     kept = []
     for idx, d, q, k in parts:
         fail = np.nonzero(np.isin(plans.status[idx], RESCUABLE))[0]
@@ -156,15 +147,11 @@ def _complete(plans: Plan, parts: list, sc_np, pool: Pool, fns: dict, cfg: PlanC
     rows = np.concatenate([e[0] for e in kept])
     direct, q, k = (concat([e[i] for e in kept]) for i in (1, 2, 3))
     sub_plans, sub_sc = take(plans, rows), take(sc_np, rows)
-    for method, _ in completion_stages(cfg):
-        todo = np.nonzero(np.isin(sub_plans.status, RESCUABLE))[0]
-        if not todo.size:
-            break
-        # Blocks of one fixed size, the smallest: these stages cost ~100x a direct move per task,
-        # so padding a queue to whole ``chunk``s would cost more than the calls saved.
-        for sl, res in pool.map_rows(fns[method], todo, COMPLETION_BLOCK, sub_sc, direct, sub_plans, q, k):
-            for f, v in zip(Plan._fields, res):
-                getattr(sub_plans, f)[sl] = v
+    # Blocks of one fixed size, the smallest: these stages cost ~100x a direct move per task, so
+    # padding the queue to whole ``chunk``s would cost more than the calls saved.
+    for sl, res in pool.map_rows(fn, np.arange(rows.size), COMPLETION_BLOCK, sub_sc, direct, sub_plans, q, k):
+        for f, v in zip(Plan._fields, res):
+            getattr(sub_plans, f)[sl] = v
     sub_plans.status[np.isin(sub_plans.status, RESCUABLE)] = Status.NO_PATH_FOUND
     for f in Plan._fields:
         getattr(plans, f)[rows] = getattr(sub_plans, f)

@@ -65,8 +65,8 @@ def _stages(p: Plan, cfg) -> list:
     if paper in (Status.WAYPOINTS, *RESCUABLE):
         out.append(("waypoints", "plan" if paper == Status.WAYPOINTS else paper.name))
     if paper in RESCUABLE:
-        on = {m for m, _ in completion_stages(cfg)}
-        for m, _ in COMPLETION_STAGES:
+        on = set(completion_stages(cfg))
+        for m in COMPLETION_STAGES:
             if m not in on:
                 out.append((m.name.lower(), "off"))
             elif method == m:

@@ -23,7 +23,7 @@ from jaxvis.planning.direct import DirectResult, evaluate_direct, segment, segme
 from jaxvis.planning.ibvs.law import ServoResult
 from jaxvis.planning.ibvs.robot import servo
 from jaxvis.planning.problem import PlanConfig, Scenario
-from jaxvis.planning.roadmap import Completion, branch_waypoints, roadmap
+from jaxvis.planning.roadmap import Completion, complete
 from jaxvis.planning.status import RESCUABLE, Method, Status
 from jaxvis.planning.waypoints import compact, split_recursively
 from jaxvis.vision.camera import Camera
@@ -147,19 +147,26 @@ def plan(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig) -> Plan
     direct = evaluate_direct(robot, cam, scenario, cfg)
     stage = waypoint_stage(robot, cam, scenario, cfg, direct)
     p = assemble(robot, cam, scenario, cfg, direct, stage)
-    for method, stage_fn in completion_stages(cfg):
-        p = rescue(p, stage_fn(robot, cam, scenario, cfg, direct, stage.servo.q, stage.servo.steps_used), direct, method)
-    return finalize(p, cfg)
+    return finalize(rescue_all(p, cfg, direct, stage.servo.q, stage.servo.steps_used, robot, cam, scenario), cfg)
 
 
-#: The completion stages in the order they run; each is switched by the ``RoadmapConfig`` field
-#: of its method's name (``branch_waypoints``, ``roadmap``).
-COMPLETION_STAGES = ((Method.BRANCH_WAYPOINTS, branch_waypoints), (Method.ROADMAP, roadmap))
+#: The completion stages in the order they run (``roadmap.complete``); each is switched by the
+#: ``RoadmapConfig`` field of its method's name (``branch_waypoints``, ``roadmap``).
+COMPLETION_STAGES = (Method.BRANCH_WAYPOINTS, Method.ROADMAP)
 
 
 def completion_stages(cfg: PlanConfig) -> list:
-    """``[(method, stage function)]`` of the completion stages ``cfg`` switches on, in order."""
-    return [(m, fn) for m, fn in COMPLETION_STAGES if getattr(cfg.roadmap, m.name.lower())]
+    """The methods of the completion stages ``cfg`` switches on, in order."""
+    return [m for m in COMPLETION_STAGES if getattr(cfg.roadmap, m.name.lower())]
+
+
+def rescue_all(p: Plan, cfg: PlanConfig, direct: DirectResult, servo_q: Array, steps_used: Array, robot: Robot,
+               cam: Camera, scenario: Scenario) -> Plan:
+    """``p`` rescued by each completion stage ``cfg`` switches on, in order (one program)."""
+    comps = complete(robot, cam, scenario, cfg, direct, servo_q, steps_used)
+    for method, comp in zip(completion_stages(cfg), comps):
+        p = rescue(p, comp, direct, method)
+    return p
 
 
 def rescue(p: Plan, comp: Completion, direct: DirectResult, method: int) -> Plan:

@@ -27,6 +27,7 @@ neighbours in a batch, the chunk, the order and the device count.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -169,29 +170,20 @@ def _servo_poses(servo_q, steps_used, M: int):
     return servo_q[idx]
 
 
-def branch_waypoints(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
-                     servo_q: Array, steps_used: Array) -> Completion:
-    """Branch-aware waypoints on the servo path ``servo_q`` ``(steps + 1, n)`` (jittable).
-
-    ``2**max_depth - 1`` camera poses at evenly spaced steps (as many as the paper's waypoints); each pose's 8 IK branches
-    (nearest the servo's own values by whole turns) form a layer; the start and the valid goal
-    branches close the chain; the least-travel chain of passing segments is then shortcut.
-    """
-    q0 = jnp.asarray(scenario.q_initial)
-    dt, n = q0.dtype, q0.shape[0]
-    view = prepare_view(robot, scenario.T_ee_cam, scenario.T_base_obj(robot), scenario.points_obj)
-    M = 2**cfg.max_depth - 1
-    q_servo = _servo_poses(servo_q, steps_used, M)  # (M, n)
+def _branch_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q_servo, sol_q, sol_valid):
+    """Branch-aware waypoints' graph: layers of the servo poses' IK branches between the start
+    and the goal branches; returns ``(path (M + 2, n), count, goal branch, chained, nodes, edges)``."""
+    n = q0.shape[0]
+    M = q_servo.shape[0]
     seen = jax.vmap(lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
-    sols = jax.vmap(lambda q: ik(robot, fk(robot, q), q_ref=q))(q_servo)
-    layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, 8, n)), sols.q, direct.q_goal[None]])  # (M + 2, 8, n)
-    layers_ok = jnp.concatenate([(jnp.arange(8) == 0)[None], sols.valid & seen[:, None], direct.branch_valid[None]])
+    layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, 8, n)), sol_q, direct.q_goal[None]])  # (M + 2, 8, n)
+    layers_ok = jnp.concatenate([(jnp.arange(8) == 0)[None], sol_valid & seen[:, None], direct.branch_valid[None]])
     qa = jnp.broadcast_to(layers_q[:-1, :, None], (M + 1, 8, 8, n)).reshape(-1, n)
     qb = jnp.broadcast_to(layers_q[1:, None, :], (M + 1, 8, 8, n)).reshape(-1, n)
     edge_ok = _segments_check(robot, cam, view, cfg, qa, qb, cfg.roadmap.edge_samples)
     edge_ok = edge_ok.reshape(M + 1, 8, 8) & layers_ok[:-1, :, None] & layers_ok[1:, None, :]
     w = jnp.where(edge_ok, jnp.linalg.norm(layers_q[1:, None] - layers_q[:-1, :, None], axis=-1), jnp.inf)
-    cost = jnp.where(jnp.arange(8) == 0, 0.0, jnp.inf).astype(dt)
+    cost = jnp.where(jnp.arange(8) == 0, 0.0, jnp.inf).astype(q0.dtype)
     back = []
     for lay in range(M + 1):  # forward: cost of the best chain to each branch of the next layer
         c = cost[:, None] + w[lay]
@@ -205,11 +197,7 @@ def branch_waypoints(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanCon
     picks = jnp.stack(picks[::-1])  # (M + 2,) branch per layer, start first
     q_path = layers_q[jnp.arange(M + 2), picks]
     count = jnp.where(chained, M + 2, 2)
-    S = max(cfg.samples // PAIR_DIV, cfg.roadmap.edge_samples)
-    found, nodes, used, seg_margin, duration, travel = _finish(
-        robot, cam, view, cfg, q_path, count, lambda a, b: _segments_check(robot, cam, view, cfg, a, b, S))
-    return _completion(chained & found, nodes, used, b_goal, seg_margin, duration, travel,
-                       jnp.sum(layers_ok), jnp.sum(edge_ok), jnp.where(chained, M, -1))
+    return q_path, count, b_goal, chained, jnp.sum(layers_ok), jnp.sum(edge_ok), jnp.where(chained, M, -1)
 
 
 def _unit(v):
@@ -251,31 +239,16 @@ def sample_views(key, scenario: Scenario, cfg: PlanConfig, K: int) -> Array:
     return jax.vmap(se3.inverse)(T_obj_cam)
 
 
-def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
-            servo_q: Array, steps_used: Array) -> Completion:
-    """The visibility roadmap of one task (jittable): see the module notes.
-
-    ``2 * nodes`` views are drawn (``sample_views``) and solved for all their IK branches; with
-    the servo path's configurations, ``nodes`` of the in-limit branches of views that see the
-    target are kept at random, beside the start and the 8 goal branches. Each node is joined to
-    its ``neighbors`` nearest, and the start and goal branches to ``2 * neighbors``.
-    """
+def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, k_pick, seen, sol_q, sol_valid,
+                   q_servo):
+    """The roadmap's graph and its shortest path (see ``roadmap``); returns ``(path
+    (path_nodes, n), count, goal branch, connected, nodes, edges, path waypoints)``."""
     rc = cfg.roadmap
-    q0 = jnp.asarray(scenario.q_initial)
     dt, n = q0.dtype, q0.shape[0]
-    T_base_obj = scenario.T_base_obj(robot)
-    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
-    key = jax.random.fold_in(jax.random.key(jnp.asarray(rc.seed, jnp.uint32)), task_hash(scenario))
-    k_views, k_pick = jax.random.split(key)
-    T_cam_obj = sample_views(k_views, scenario, cfg, 2 * rc.nodes)
-    seen = jax.vmap(lambda T: pose_margin(cam, T, scenario.points_obj, cfg.border_px) >= 0)(T_cam_obj)
-    T_flange = jax.vmap(lambda T: se3.goal_flange_pose(T_base_obj, T, scenario.T_ee_cam))(T_cam_obj)
-    sols = jax.vmap(lambda T: ik(robot, T, q_ref=q0))(T_flange)
-    q_servo = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
     servo_ok = within_limits(robot, q_servo) & jax.vmap(
         lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
-    q_cand = jnp.concatenate([sols.q.reshape(-1, n), q_servo])
-    ok_cand = jnp.concatenate([(sols.valid & seen[:, None]).reshape(-1), servo_ok])
+    q_cand = jnp.concatenate([sol_q.reshape(-1, n), q_servo])
+    ok_cand = jnp.concatenate([(sol_valid & seen[:, None]).reshape(-1), servo_ok])
     ok_cand = ok_cand & jnp.all(jnp.isfinite(q_cand), axis=-1)
     # ``nodes`` of the good candidates, at random (noise in [0, 1) below the validity bit).
     score = ok_cand.astype(dt) + jax.random.uniform(k_pick, ok_cand.shape, dt)
@@ -329,11 +302,82 @@ def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dire
     P = rc.path_nodes
     pos = jnp.round(jnp.arange(P, dtype=dt) * ((m - 1).astype(dt) / (P - 1))).astype(jnp.int32)  # 0 .. m - 1
     path = seq[m - 1 - pos]  # start first, goal last
-    short = connected
-    q_path = q_nodes[path]
+    count = jnp.where(connected, P, 2)
+    return q_nodes[path], count, t - 1, connected, jnp.sum(valid), jnp.sum(A) // 2, jnp.where(connected, m - 2, -1)
+
+
+def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
+             servo_q: Array, steps_used: Array) -> tuple:
+    """The completion stages ``cfg.roadmap`` switches on, in order (branch waypoints, then the
+    roadmap), as one program (jittable): a ``Completion`` each.
+
+    Both stages' IK (the servo poses' and the sampled views') is one call, and both graph paths
+    go through one shortcut and final check (``_finish`` under ``vmap`` over the stages): the
+    program compiles each of them once. Each stage's result is what it gives alone.
+    """
+    rc = cfg.roadmap
+    if not rc.any_stage:
+        return ()
+    q0 = jnp.asarray(scenario.q_initial)
+    n = q0.shape[0]
+    T_base_obj = scenario.T_base_obj(robot)
+    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    poses, refs, graphs = [], [], []
+    if rc.branch_waypoints:
+        q_servo_b = _servo_poses(servo_q, steps_used, 2**cfg.max_depth - 1)  # as many as the paper's waypoints
+        poses.append(jax.vmap(lambda q: fk(robot, q))(q_servo_b))
+        refs.append(q_servo_b)  # each pose's branches nearest the servo's own values by whole turns
+    if rc.roadmap:
+        key = jax.random.fold_in(jax.random.key(jnp.asarray(rc.seed, jnp.uint32)), task_hash(scenario))
+        k_views, k_pick = jax.random.split(key)
+        T_cam_obj = sample_views(k_views, scenario, cfg, 2 * rc.nodes)
+        seen = jax.vmap(lambda T: pose_margin(cam, T, scenario.points_obj, cfg.border_px) >= 0)(T_cam_obj)
+        poses.append(jax.vmap(lambda T: se3.goal_flange_pose(T_base_obj, T, scenario.T_ee_cam))(T_cam_obj))
+        refs.append(jnp.broadcast_to(q0, (2 * rc.nodes, n)))
+    sols = jax.vmap(lambda T, r: ik(robot, T, q_ref=r))(jnp.concatenate(poses), jnp.concatenate(refs))
+    sol_q, sol_valid = sols.q, sols.valid
+    lo = 0
+    if rc.branch_waypoints:
+        M = 2**cfg.max_depth - 1
+        graphs.append(_branch_graph(robot, cam, view, cfg, q0, direct, q_servo_b, sol_q[:M], sol_valid[:M]))
+        lo = M
+    if rc.roadmap:
+        q_servo_r = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
+        graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[lo:], sol_valid[lo:],
+                                     q_servo_r))
+    # One shortcut and final check for both paths: padded to one length with their last node
+    # (the pairs past a path's count are never used).
+    P = max(g[0].shape[0] for g in graphs)
+    q_paths = jnp.stack([jnp.concatenate([g[0], jnp.broadcast_to(g[0][-1], (P - g[0].shape[0], n))]) for g in graphs])
+    counts = jnp.stack([g[1] for g in graphs])
     S = max(cfg.samples // PAIR_DIV, rc.edge_samples)
-    found, nodes, used, seg_margin, duration, travel = _finish(
-        robot, cam, view, cfg, q_path, jnp.where(short, P, 2),
-        lambda a, b: _segments_check(robot, cam, view, cfg, a, b, S))
-    return _completion(short & found, nodes, used, t - 1, seg_margin, duration, travel,
-                       jnp.sum(valid), jnp.sum(A) // 2, jnp.where(short, m - 2, -1))
+    found, nodes, used, seg_margin, duration, travel = jax.vmap(lambda qp, c: _finish(
+        robot, cam, view, cfg, qp, c, lambda a, b: _segments_check(robot, cam, view, cfg, a, b, S)))(q_paths, counts)
+    return tuple(_completion(g[3] & found[i], nodes[i], used[i], g[2], seg_margin[i], duration[i], travel[i],
+                             g[4], g[5], g[6]) for i, g in enumerate(graphs))
+
+
+def branch_waypoints(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
+                     servo_q: Array, steps_used: Array) -> Completion:
+    """Branch-aware waypoints on the servo path ``servo_q`` ``(steps + 1, n)`` alone (jittable).
+
+    ``2**max_depth - 1`` camera poses at evenly spaced steps (as many as the paper's waypoints); each pose's 8 IK branches
+    (nearest the servo's own values by whole turns) form a layer; the start and the valid goal
+    branches close the chain; a dynamic program over (layer, branch) picks the least-travel
+    chain of passing segments, which is then shortcut.
+    """
+    rc = dataclasses.replace(cfg.roadmap, branch_waypoints=True, roadmap=False)
+    return complete(robot, cam, scenario, dataclasses.replace(cfg, roadmap=rc), direct, servo_q, steps_used)[0]
+
+
+def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
+            servo_q: Array, steps_used: Array) -> Completion:
+    """The visibility roadmap of one task alone (jittable): see the module notes.
+
+    ``2 * nodes`` views are drawn (``sample_views``) and solved for all their IK branches; with
+    the servo path's configurations, ``nodes`` of the in-limit branches of views that see the
+    target are kept at random, beside the start and the 8 goal branches. Each node is joined to
+    its ``neighbors`` nearest, and the start and goal branches to ``2 * neighbors``.
+    """
+    rc = dataclasses.replace(cfg.roadmap, branch_waypoints=False, roadmap=True)
+    return complete(robot, cam, scenario, dataclasses.replace(cfg, roadmap=rc), direct, servo_q, steps_used)[0]
