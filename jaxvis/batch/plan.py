@@ -3,8 +3,9 @@
 The direct stage runs on every scenario; only those it leaves without a plan (ends visible, a
 valid IK branch, no visible direct move) queue up for the servo and waypoint stage, which
 then runs on full blocks of that queue, so it costs in proportion to the scenarios that need it.
-Where the paper's method gives up, branch-aware waypoints run on what is left, then the
-roadmap on what they leave (``PlanConfig.roadmap``), each on full blocks again.
+Where the paper's method gives up, the completion stages (branch-aware waypoints, then the
+roadmap, ``PlanConfig.roadmap``) run on what is left as one program, on blocks of
+``COMPLETION_BLOCK``.
 """
 
 from __future__ import annotations
