@@ -49,7 +49,7 @@ def _build_stage_fns():
 
     def completion(robot, cam, sc, cfg, direct, p, servo_q, steps, roadmap_cfg):
         cfg = dataclasses.replace(cfg, roadmap=roadmap_cfg)
-        return rescue_all(p, cfg, direct, servo_q, steps, robot, cam, sc)
+        return rescue_all(robot, cam, sc, cfg, direct, p, servo_q, steps)
 
     def direct_only(robot, cam, sc, cfg, direct, _roadmap_cfg):
         # The servo is not run: a plan from the direct stage (or a failure status).

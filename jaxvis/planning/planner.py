@@ -147,7 +147,7 @@ def plan(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig) -> Plan
     direct = evaluate_direct(robot, cam, scenario, cfg)
     stage = waypoint_stage(robot, cam, scenario, cfg, direct)
     p = assemble(robot, cam, scenario, cfg, direct, stage)
-    return finalize(rescue_all(p, cfg, direct, stage.servo.q, stage.servo.steps_used, robot, cam, scenario), cfg)
+    return finalize(rescue_all(robot, cam, scenario, cfg, direct, p, stage.servo.q, stage.servo.steps_used), cfg)
 
 
 #: The completion stages in the order they run (``roadmap.complete``); each is switched by the
@@ -160,8 +160,8 @@ def completion_stages(cfg: PlanConfig) -> list:
     return [m for m in COMPLETION_STAGES if getattr(cfg.roadmap, m.name.lower())]
 
 
-def rescue_all(p: Plan, cfg: PlanConfig, direct: DirectResult, servo_q: Array, steps_used: Array, robot: Robot,
-               cam: Camera, scenario: Scenario) -> Plan:
+def rescue_all(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult, p: Plan,
+               servo_q: Array, steps_used: Array) -> Plan:
     """``p`` rescued by each completion stage ``cfg`` switches on, in order (one program)."""
     comps = complete(robot, cam, scenario, cfg, direct, servo_q, steps_used)
     for method, comp in zip(completion_stages(cfg), comps):

@@ -97,9 +97,10 @@ def _segments_check(robot, cam, view, cfg: PlanConfig, qa, qb, S: int):
     if cfg.waypoint_scheme == "sequential":  # one joint at a time: its own path, limits checked
         def one(a, b):
             seg = segment(robot, cfg.waypoint_scheme, a, b, cfg)
-            return jax.vmap(lambda si: jnp.where(within_limits(robot, seg.at(a, b, si)),
-                                                 min_margin_at(robot, cam, view, seg.at(a, b, si), cfg.border_px),
-                                                 -jnp.inf))(s)
+            def at(si):
+                q = seg.at(a, b, si)
+                return jnp.where(within_limits(robot, q), min_margin_at(robot, cam, view, q, cfg.border_px), -jnp.inf)
+            return jax.vmap(at)(s)
     else:
         # The other joint schemes move every joint in sync: the straight line, whatever the
         # timing law, and inside the limits (a box) between in-limit ends. No Segment: its
@@ -172,7 +173,8 @@ def _servo_poses(servo_q, steps_used, M: int):
 
 def _branch_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q_servo, sol_q, sol_valid):
     """Branch-aware waypoints' graph: layers of the servo poses' IK branches between the start
-    and the goal branches; returns ``(path (M + 2, n), count, goal branch, chained, nodes, edges)``."""
+    and the goal branches; returns ``(path (M + 2, n), count, goal branch, chained, nodes, edges,
+    path waypoints)``."""
     n = q0.shape[0]
     M = q_servo.shape[0]
     seen = jax.vmap(lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
@@ -322,9 +324,10 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
     n = q0.shape[0]
     T_base_obj = scenario.T_base_obj(robot)
     view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    M = 2**cfg.max_depth - 1 if rc.branch_waypoints else 0  # servo poses: as many as the paper's waypoints
     poses, refs, graphs = [], [], []
     if rc.branch_waypoints:
-        q_servo_b = _servo_poses(servo_q, steps_used, 2**cfg.max_depth - 1)  # as many as the paper's waypoints
+        q_servo_b = _servo_poses(servo_q, steps_used, M)
         poses.append(jax.vmap(lambda q: fk(robot, q))(q_servo_b))
         refs.append(q_servo_b)  # each pose's branches nearest the servo's own values by whole turns
     if rc.roadmap:
@@ -336,14 +339,11 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
         refs.append(jnp.broadcast_to(q0, (2 * rc.nodes, n)))
     sols = jax.vmap(lambda T, r: ik(robot, T, q_ref=r))(jnp.concatenate(poses), jnp.concatenate(refs))
     sol_q, sol_valid = sols.q, sols.valid
-    lo = 0
     if rc.branch_waypoints:
-        M = 2**cfg.max_depth - 1
         graphs.append(_branch_graph(robot, cam, view, cfg, q0, direct, q_servo_b, sol_q[:M], sol_valid[:M]))
-        lo = M
     if rc.roadmap:
         q_servo_r = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
-        graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[lo:], sol_valid[lo:],
+        graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[M:], sol_valid[M:],
                                      q_servo_r))
     # One shortcut and final check for both paths: padded to one length with their last node
     # (the pairs past a path's count are never used).
