@@ -29,7 +29,7 @@ Figures: the 2-core development machine, float32, ``jaxvis bench``.
    ``sin`` and ``cos`` (trigonometry is most of an FK's cost); ``atan2`` ~10x (the IK evaluates
    19 per pose). float64, the references and tests, uses ``jnp`` unchanged.
 6. **Unrolled small solves.** The servo's 6x6 normal equations by an unrolled Cholesky on
-   scalars (``planning.ibvs.dls``): ``jnp.linalg.solve`` on ``6x6`` under ``vmap`` was ~20x slower.
+   scalars (``chol``/``chol_solve`` below; the servo's DLS in ``planning.ibvs.dls``): ``jnp.linalg.solve`` on ``6x6`` under ``vmap`` was ~20x slower.
 7. **Structural zeros fold at trace time.** Static DH ``alpha`` gives ``cos``/``sin`` of exactly
    0 or +-1; ``fold_mul``/``fold_add``/``madd`` drop those terms (``None`` is a structural
    zero), so no flops are spent on them. Tracing ``alpha`` instead halved FK throughput.
@@ -113,6 +113,110 @@ def madd(acc, a, b):
     if a is None or b is None:
         return acc
     return a * b if acc is None else acc + a * b
+
+
+# --------------------------------------------------------------------------- rule 6: unrolled small solves
+# Matrices are dicts of scalars ``{(i, j): x}`` (lower triangle, ``None`` = a structural zero),
+# vectors lists of scalars: under ``vmap`` each entry is one batched array (rule 1).
+
+
+def keep_all(keep, xs):
+    return [keep(x) for x in xs]
+
+
+def gram(vectors, dim: int) -> dict:
+    """``sum_k v_k v_k^T`` as a dict ``{(i, j): scalar}`` for ``i >= j`` (``None`` = zero)."""
+    A = {}
+    for i in range(dim):
+        for j in range(i + 1):
+            acc = None
+            for v in vectors:
+                acc = madd(acc, v[i], v[j])
+            A[(i, j)] = acc
+    return A
+
+
+def zero_like(x):
+    return jnp.zeros_like(x)
+
+
+def fill(A: dict, like) -> dict:
+    z = zero_like(like)
+    return {k: (z if v is None else v) for k, v in A.items()}
+
+
+def trace(A: dict, dim: int):
+    out = A[(0, 0)]
+    for i in range(1, dim):
+        out = out + A[(i, i)]
+    return out
+
+
+def add_diag(A: dict, dim: int, t) -> dict:
+    B = dict(A)
+    for i in range(dim):
+        B[(i, i)] = A[(i, i)] + t
+    return B
+
+
+#: Smallest pivot the Cholesky accepts (keeps a singular matrix finite; representable in float32).
+PIVOT_MIN = 1e-30
+
+
+def chol(A: dict, dim: int, keep=ident):
+    """Unrolled Cholesky ``A = G G^T`` of a symmetric ``{(i, j): scalar}`` (``i >= j``).
+
+    Returns ``(G, inv_diag)``; pivots are clamped to ``PIVOT_MIN`` so the result is finite.
+    """
+    G, inv = {}, []
+    for j in range(dim):
+        d = A[(j, j)]
+        for k in range(j):
+            d = d - G[(j, k)] * G[(j, k)]
+        r = jnp.sqrt(jnp.maximum(d, PIVOT_MIN))
+        G[(j, j)] = r
+        inv.append(1.0 / r)  # a divide: XLA CPU materializes it once anyway
+        for i in range(j + 1, dim):
+            s = A[(i, j)]
+            for k in range(j):
+                s = s - G[(i, k)] * G[(j, k)]
+            G[(i, j)] = keep(s * inv[j])
+    return G, inv
+
+
+def chol_solve(fac, b, dim: int, keep=ident) -> list:
+    """Solve ``G G^T x = b`` with a factor from ``chol``; ``b`` a list of ``dim`` scalars."""
+    G, inv = fac
+    y = []
+    for i in range(dim):
+        s = b[i]
+        for k in range(i):
+            s = s - G[(i, k)] * y[k]
+        y.append(keep(s * inv[i]))
+    x = [None] * dim
+    for i in reversed(range(dim)):
+        s = y[i]
+        for k in range(i + 1, dim):
+            s = s - G[(k, i)] * x[k]
+        x[i] = keep(s * inv[i])
+    return x
+
+
+def sym_apply(A: dict, x, dim: int) -> list:
+    out = []
+    for i in range(dim):
+        acc = None
+        for j in range(dim):
+            acc = madd(acc, A[(i, j)] if i >= j else A[(j, i)], x[j])
+        out.append(acc)
+    return out
+
+
+def dot(a, b):
+    acc = None
+    for x, y in zip(a, b):
+        acc = madd(acc, x, y)
+    return acc
 
 
 # --------------------------------------------------------------------------- rule 5: polynomials

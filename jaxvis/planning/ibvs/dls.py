@@ -1,4 +1,4 @@
-"""Unrolled 6x6 linear algebra for the servo: Cholesky solves and damped least squares.
+"""The servo's damped least squares on the unrolled 6x6 Cholesky of ``jaxvis._xla`` (rule 6).
 
 Matrices are dicts of scalars ``{(i, j): x}`` (lower triangle) and vectors lists of scalars, so
 under ``vmap`` each entry is one batched array and XLA fuses the arithmetic (``jaxvis._xla``
@@ -12,113 +12,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxvis._types import Array
-from jaxvis._xla import ident, madd
+from jaxvis._xla import PIVOT_MIN, add_diag, chol, chol_solve, dot, fill, gram, ident, sym_apply, trace
 
 #: Inverse power iterations per step for the smallest singular value of ``J_cam``: one is
 #: enough warm-started from the previous step (the eigenvector moves little in one step; the
 #: tests compare the estimate with an SVD along servo paths), and each more costs ~10% speed.
 SIGMA_ITERS = 1
-
-# --------------------------------------------------------------------------- small kernels
-
-
-def keep_all(keep, xs):
-    return [keep(x) for x in xs]
-
-
-def gram(vectors, dim: int) -> dict:
-    """``sum_k v_k v_k^T`` as a dict ``{(i, j): scalar}`` for ``i >= j`` (``None`` = zero)."""
-    A = {}
-    for i in range(dim):
-        for j in range(i + 1):
-            acc = None
-            for v in vectors:
-                acc = madd(acc, v[i], v[j])
-            A[(i, j)] = acc
-    return A
-
-
-def zero_like(x):
-    return jnp.zeros_like(x)
-
-
-def fill(A: dict, like) -> dict:
-    z = zero_like(like)
-    return {k: (z if v is None else v) for k, v in A.items()}
-
-
-def trace(A: dict, dim: int):
-    out = A[(0, 0)]
-    for i in range(1, dim):
-        out = out + A[(i, i)]
-    return out
-
-
-def add_diag(A: dict, dim: int, t) -> dict:
-    B = dict(A)
-    for i in range(dim):
-        B[(i, i)] = A[(i, i)] + t
-    return B
-
-
-#: Smallest pivot the Cholesky accepts (keeps a singular matrix finite; representable in float32).
-_PIVOT_MIN = 1e-30
-
-
-def chol(A: dict, dim: int, keep=ident):
-    """Unrolled Cholesky ``A = G G^T`` of a symmetric ``{(i, j): scalar}`` (``i >= j``).
-
-    Returns ``(G, inv_diag)``; pivots are clamped to ``_PIVOT_MIN`` so the result is finite.
-    """
-    G, inv = {}, []
-    for j in range(dim):
-        d = A[(j, j)]
-        for k in range(j):
-            d = d - G[(j, k)] * G[(j, k)]
-        r = jnp.sqrt(jnp.maximum(d, _PIVOT_MIN))
-        G[(j, j)] = r
-        inv.append(1.0 / r)  # a divide: XLA CPU materializes it once anyway
-        for i in range(j + 1, dim):
-            s = A[(i, j)]
-            for k in range(j):
-                s = s - G[(i, k)] * G[(j, k)]
-            G[(i, j)] = keep(s * inv[j])
-    return G, inv
-
-
-def chol_solve(fac, b, dim: int, keep=ident) -> list:
-    """Solve ``G G^T x = b`` with a factor from ``chol``; ``b`` a list of ``dim`` scalars."""
-    G, inv = fac
-    y = []
-    for i in range(dim):
-        s = b[i]
-        for k in range(i):
-            s = s - G[(i, k)] * y[k]
-        y.append(keep(s * inv[i]))
-    x = [None] * dim
-    for i in reversed(range(dim)):
-        s = y[i]
-        for k in range(i + 1, dim):
-            s = s - G[(k, i)] * x[k]
-        x[i] = keep(s * inv[i])
-    return x
-
-
-def sym_apply(A: dict, x, dim: int) -> list:
-    out = []
-    for i in range(dim):
-        acc = None
-        for j in range(dim):
-            acc = madd(acc, A[(i, j)] if i >= j else A[(j, i)], x[j])
-        out.append(acc)
-    return out
-
-
-def dot(a, b):
-    acc = None
-    for x, y in zip(a, b):
-        acc = madd(acc, x, y)
-    return acc
 
 
 def smallest_eig(M: dict, fac, x0: list, dim: int, iters: int, keep=ident):
@@ -126,7 +25,7 @@ def smallest_eig(M: dict, fac, x0: list, dim: int, iters: int, keep=ident):
     x = x0
     for _ in range(iters):
         y = chol_solve(fac, x, dim, keep)
-        n = jnp.sqrt(jnp.maximum(dot(y, y), _PIVOT_MIN))
+        n = jnp.sqrt(jnp.maximum(dot(y, y), PIVOT_MIN))
         x = [yi / n for yi in y]  # divides: materialized once anyway
     lam = dot(x, sym_apply(M, x, dim))
     return jnp.maximum(lam, 0.0), x
@@ -202,5 +101,3 @@ def damped_inverse(J: Array, damping_max, damping_eps, iters: int = 8) -> Damped
         rows.append(chol_solve(fac, [one if i == k else zero for i in range(6)], 6))
     Minv = jnp.stack([jnp.stack(r) for r in rows])
     return DampedInverse(J.T @ Minv, mu2, sigma)
-
-

@@ -29,9 +29,9 @@ import jax
 import jax.numpy as jnp
 
 from jaxvis._types import Array
-from jaxvis._xla import ident, madd
+from jaxvis._xla import add_diag, chol, chol_solve, fill, gram, ident, madd, zero_like
 from jaxvis.kinematics import se3
-from jaxvis.planning.ibvs.dls import add_diag, chol, chol_solve, fill, gram, tikhonov, zero_like
+from jaxvis.planning.ibvs.dls import tikhonov
 from jaxvis.vision.camera import MIN_DEPTH_M, Camera, margin_px, pixel
 
 if TYPE_CHECKING:  # the servos read a scenario's fields; the problem statement composes ServoConfig

@@ -26,11 +26,11 @@ import jax
 import jax.numpy as jnp
 
 from jaxvis._types import Array
-from jaxvis._xla import ident, keeper, sincos
+from jaxvis._xla import chol_solve, dot, fill, gram, ident, keep_all, keeper, sincos
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot, axis_entries, joint_step
 from jaxvis.kinematics.se3 import Rt
-from jaxvis.planning.ibvs.dls import chol_solve, dls_weights, dot, fill, gram, initial_vector, keep_all
+from jaxvis.planning.ibvs.dls import dls_weights, initial_vector
 from jaxvis.planning.ibvs.law import ServoConfig, ServoResult, camera_twist, features, measure, stalled
 from jaxvis.planning.ibvs.law import desired as desired_points
 from jaxvis.vision.camera import Camera
