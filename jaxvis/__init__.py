@@ -19,7 +19,15 @@ from jaxvis.batch.certify import PlanCertificates, certify_batch
 from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.refine import refine_batch
 from jaxvis.kinematics import robots, se3
-from jaxvis.kinematics.ik import IKSolution, branch_labels, ik, ik_family
+from jaxvis.kinematics.ik import (
+    IKSolution,
+    NumericIK,
+    NumericIKSolution,
+    branch_labels,
+    ik,
+    ik_family,
+    ik_solver,
+)
 from jaxvis.kinematics.robot import Robot, fk, jacobian
 from jaxvis.motion.paths import interpolate
 from jaxvis.motion.segment import Segment
@@ -51,6 +59,8 @@ __all__ = [
     "Certificate",
     "DirectResult",
     "IKSolution",
+    "NumericIK",
+    "NumericIKSolution",
     "PathReport",
     "Plan",
     "PlanCertificates",
@@ -80,6 +90,7 @@ __all__ = [
     "fk",
     "ik",
     "ik_family",
+    "ik_solver",
     "image_margin",
     "interaction_matrix",
     "interpolate",

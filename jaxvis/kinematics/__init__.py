@@ -1,4 +1,4 @@
-"""Kinematics: rigid transforms, serial arms (FK, Jacobian), the catalogue, closed-form IK.
+"""Kinematics: rigid transforms, serial arms (FK, Jacobian), the catalogue, IK (closed forms, numeric).
 
 ``jaxvis.ik`` (the function) is the IK entry point; ``jaxvis.kinematics.ik`` is its module.
 """
@@ -6,13 +6,16 @@
 from jaxvis.kinematics import ik, robot, robots, se3, urdf
 from jaxvis.kinematics.ik import (
                                   IKSolution,
+                                  NumericIK,
+                                  NumericIKSolution,
                                   branch_labels,
                                   check_closed_form,
                                   check_spherical_wrist,
                                   check_supported,
                                   ik_family,
+                                  ik_solver,
 )
 from jaxvis.kinematics.robot import Robot, fk, jacobian, within_limits
 
-__all__ = ["IKSolution", "Robot", "branch_labels", "check_closed_form", "check_spherical_wrist", "check_supported", "fk", "ik",
-           "ik_family", "jacobian", "robot", "robots", "se3", "urdf", "within_limits"]
+__all__ = ["IKSolution", "NumericIK", "NumericIKSolution", "Robot", "branch_labels", "check_closed_form", "check_spherical_wrist", "check_supported", "fk", "ik",
+           "ik_family", "ik_solver", "jacobian", "robot", "robots", "se3", "urdf", "within_limits"]

@@ -19,6 +19,7 @@ gets clamped square roots / arccosines and ``reachable = False``, never NaN.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -27,9 +28,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxvis._types import Array
-from jaxvis._xla import atan2, fold_add, fold_mul, keeper, safe_sqrt, wrap_angle
+from jaxvis._xla import (
+    add_diag,
+    atan2,
+    chol,
+    chol_solve,
+    dot,
+    fill,
+    fold_add,
+    fold_mul,
+    gram,
+    keeper,
+    safe_sqrt,
+    sincos,
+    trace,
+    wrap_angle,
+)
 from jaxvis.kinematics import se3
-from jaxvis.kinematics.robot import Robot, _trig, fk, jacobian, joint_axes
+from jaxvis.kinematics.robot import Robot, _trig, axis_entries, fk, jacobian, joint_axes, joint_step
 from jaxvis.kinematics.se3 import Rt
 
 # Branch signs for b = 4*shoulder + 2*elbow + wrist, +1 for index 0 (as looped in ``ik``).
@@ -42,8 +58,9 @@ _TWO_PI = 2 * np.pi
 
 
 def _expand(vals, n=8):
-    """Unique per-level values -> 8 branches: 2 entries per shoulder (b // 4), 4 per (shoulder, elbow) (b // 2), or 8."""
-    k = 8 // len(vals)
+    """Unique per-level values -> ``n`` branches: for the closed forms' 8, 2 entries per shoulder
+    (b // 4), 4 per (shoulder, elbow) (b // 2), or 8; the numeric solver's ``n`` are all distinct."""
+    k = n // len(vals)
     return [vals[b // k] for b in range(n)]
 
 
@@ -102,19 +119,28 @@ class IKSolution(NamedTuple):
     branch_reachable: tuple
     branch_within_limits: tuple
 
+    #: Every solution of the pose is among the branches (a closed form). ``NumericIKSolution``
+    #: says False: a multi-start search may miss one.
+    complete = True
+
+    @property
+    def n_branches(self) -> int:
+        """Branch count (static): 8 for the closed forms, ``NumericIK.branches`` otherwise."""
+        return len(self.branch_within_limits)
+
     @property
     def joints(self) -> tuple:
-        """n arrays ``(..., 8)``, joint-major."""
-        return tuple(jnp.stack(_expand(v), axis=-1) for v in self.branch_joints)
+        """n arrays ``(..., B)``, joint-major (``B = n_branches``)."""
+        return tuple(jnp.stack(_expand(v, self.n_branches), axis=-1) for v in self.branch_joints)
 
     @property
     def q(self) -> Array:
-        """Joint values ``(..., 8, n)`` rad."""
-        return _stack_q_fast(tuple(tuple(_expand(v)) for v in self.branch_joints))
+        """Joint values ``(..., B, n)`` rad."""
+        return _stack_q_fast(tuple(tuple(_expand(v, self.n_branches)) for v in self.branch_joints))
 
     @property
     def reachable(self) -> Array:
-        return jnp.stack(_expand(self.branch_reachable), axis=-1)
+        return jnp.stack(_expand(self.branch_reachable, self.n_branches), axis=-1)
 
     @property
     def within_limits(self) -> Array:
@@ -122,7 +148,16 @@ class IKSolution(NamedTuple):
 
     @property
     def valid(self) -> Array:
-        return jnp.stack([r & w for r, w in zip(_expand(self.branch_reachable), self.branch_within_limits)], axis=-1)
+        reach = _expand(self.branch_reachable, self.n_branches)
+        return jnp.stack([r & w for r, w in zip(reach, self.branch_within_limits)], axis=-1)
+
+
+class NumericIKSolution(IKSolution):
+    """An ``IKSolution`` from the numeric solver: ``reachable[b]`` says branch b holds a
+    distinct solution found in the joint limits; ``complete`` is False (it may miss some)."""
+
+    __slots__ = ()
+    complete = False
 
 
 def _into_limits(q, lo, hi):
@@ -136,9 +171,11 @@ def _into_limits(q, lo, hi):
 
 
 def ik(robot: Robot, T_base_flange: Array, q_ref: Array | None = None, polish_steps: int = 0) -> IKSolution:
-    """All 8 closed-form IK branches of a flange pose ``(4, 4)`` (world frame, like ``fk``).
+    """All IK branches of a flange pose ``(4, 4)`` (world frame, like ``fk``): the 8 of a closed
+    form where the arm has one (``ik_solver``), else ``NumericIK.branches`` from the numeric
+    multi-start solver (a ``NumericIKSolution``, ``complete = False``; see ``_ik_numeric``).
 
-    ``q_ref`` ``(6,)``: where a joint may be shifted by whole turns and still lie in its
+    ``q_ref`` ``(n,)``: where a joint may be shifted by whole turns and still lie in its
     limits, the value nearest ``q_ref`` is returned (default: the wrapped value if it is in
     limits, else the first in-limit shift). ``polish_steps`` (static): damped Newton steps
     on each reachable branch; the closed form is already at the dtype's resolution (float32
@@ -151,13 +188,16 @@ def ik(robot: Robot, T_base_flange: Array, q_ref: Array | None = None, polish_st
     """
     check_supported(robot)
     T = jnp.asarray(T_base_flange)
-    if not isinstance(robot.a, jax.core.Tracer) and not isinstance(robot.d, jax.core.Tracer):
+    if not isinstance(robot.qlim, jax.core.Tracer):
         check_closed_form(robot)  # concrete lengths (a host call): check them here too
         # A robot closed over as a constant: XLA would fold its numbers into the solve, which
         # then fuses worse (unstacked solution 5.5 -> 7.8 M poses/s with the barrier) and folds
         # ``keep``'s runtime one away. The barrier keeps them runtime values, as when traced.
         robot = jax.lax.optimization_barrier(robot)
-    solve = _ik_three_parallel if _three_parallel_structure(robot) else _ik_spherical
+    solver = ik_solver(robot)
+    if solver == "numeric":
+        return _ik_numeric(robot, T, q_ref, polish_steps, _numeric_cfg(robot))
+    solve = _ik_three_parallel if solver == "three_parallel" else _ik_spherical
     return solve(robot, T, q_ref, polish_steps)
 
 
@@ -390,6 +430,192 @@ def _ik_three_parallel(robot: Robot, T: Array, q_ref, polish_steps: int) -> IKSo
     return _solution(robot, T, BJ, reach, polish_steps)
 
 
+# --------------------------------------------------------------------------- numeric multi-start IK
+
+
+@dataclasses.dataclass(frozen=True)
+class NumericIK:
+    """Settings of the numeric IK (static: they set shapes and loop counts).
+
+    ``seeds``: starts per pose, a Halton sequence over the joint limits (the same for every
+    pose; with ``q_ref`` given, ``q_ref`` replaces the first). ``branches``: distinct solutions
+    kept, the ``IKSolution``'s branch count (a general 6R arm has up to 16, a redundant arm a
+    continuum, from which the first ``branches`` distinct ones found are kept). ``iters``:
+    Levenberg-Marquardt steps per start. ``tol``: accepted residual, metres of flange position
+    plus radians of rotation (the float32 solve ends ~1e-6 from the pose). ``distinct_rad``: two
+    solutions closer than this in every joint (mod 2 pi) are one. ``damping`` (m^2) and
+    ``lm_factor``: the Levenberg-Marquardt damping ``lm_factor |e|^2 + damping`` (Sugihara's rule,
+    the squared residual plus a floor; a factor of 1 took twice the steps to converge from the
+    same starts, see ``benchmarks``' ik_numeric row).
+    """
+
+    seeds: int = 40
+    branches: int = 8
+    iters: int = 16
+    tol: float = 1e-4
+    distinct_rad: float = 1e-2
+    damping: float = 1e-6
+    lm_factor: float = 0.05
+
+    def __post_init__(self):
+        for name in ("seeds", "branches", "iters"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"NumericIK.{name}: must be a positive integer, got {v!r}")
+        for name in ("tol", "distinct_rad", "damping", "lm_factor"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"NumericIK.{name}: must be a positive number, got {v!r}")
+
+
+def _primes(k: int) -> list[int]:
+    out, c = [], 2
+    while len(out) < k:
+        if all(c % p for p in out):
+            out.append(c)
+        c += 1
+    return out
+
+
+def halton(n_points: int, dim: int) -> np.ndarray:
+    """The first ``n_points`` of the Halton sequence in ``[0, 1)^dim`` (index 1 onwards, so no
+    point sits on a corner): well spread starts, the same on every call."""
+    out = np.empty((n_points, dim))
+    for j, base in enumerate(_primes(dim)):
+        for i in range(n_points):
+            f, r, k = 1.0, 0.0, i + 1
+            while k:
+                f /= base
+                r += f * (k % base)
+                k //= base
+            out[i, j] = r
+    return out
+
+
+def _rotation_error(Rt_target: tuple, R: tuple) -> tuple:
+    """Rotation vector of ``R_target R^T`` (world frame, rad) as 3 scalars, and its angle.
+
+    ``v = vee(E - E^T) / 2 = sin(angle) axis``; scaled by ``angle / sin(angle)``. Where ``sin``
+    vanishes near a half turn the direction is lost and the step is left to the damping.
+    """
+    E = se3.rot_mul(Rt_target, se3.rot_t(R))
+    v = ((E[7] - E[5]) * 0.5, (E[2] - E[6]) * 0.5, (E[3] - E[1]) * 0.5)
+    sn = jnp.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    c = (E[0] + E[4] + E[8] - 1.0) * 0.5
+    ang = atan2(sn, c)
+    tiny = sn < 1e-7
+    scale = jnp.where(tiny, 1.0, ang * (1.0 / jnp.where(tiny, 1.0, sn)))
+    return tuple(x * scale for x in v), ang
+
+
+def _lm_residual(robot: Robot, target: Rt, q: tuple, keep):
+    """Flange pose error ``e`` (6 scalars, ``[p; rotvec]``) and Jacobian columns at ``q`` (n scalars)."""
+    theta = [q[j] + robot.offset[j] for j in range(robot.n)]
+    sc = [tuple(keep(t) for t in sincos(th)) for th in theta]  # kept: read by every later link
+    T = se3.rt_from_matrix(robot.T_base)
+    axes, origins = [], []
+    for i in range(robot.n):
+        T, z, o = joint_step(robot, T, i, theta[i], sc[i])
+        T = Rt(tuple(keep(r) for r in T.R), tuple(keep(x) for x in T.p))
+        axes.append(axis_entries(z, theta[i]))
+        origins.append(axis_entries(o, theta[i]))
+    Te = se3.rt_compose(T, se3.rt_from_matrix(robot.T_tool))
+    pe = tuple(keep(x) for x in Te.p)
+    ew, ang = _rotation_error(target.R, Te.R)
+    e = [keep(target.p[i] - pe[i]) for i in range(3)] + [keep(x) for x in ew]
+    cols = []
+    for z, o in zip(axes, origins):
+        r = (pe[0] - o[0], pe[1] - o[1], pe[2] - o[2])
+        v = (z[1] * r[2] - z[2] * r[1], z[2] * r[0] - z[0] * r[2], z[0] * r[1] - z[1] * r[0])
+        cols.append([keep(x) for x in (*v, *z)])
+    return e, cols, ang
+
+
+def _lm_solve(robot: Robot, target: Rt, q0: tuple, cfg: NumericIK):
+    """``cfg.iters`` Levenberg-Marquardt steps from ``q0`` (n scalars), kept in the joint limits:
+    ``dq = J^T (J J^T + (|e|^2 + damping) I)^-1 e`` by the unrolled Cholesky (``jaxvis._xla``
+    rule 6), wrapped by whole turns into the limits where it fits, else clipped to them (only
+    in-limit solutions are wanted and a redundant arm slides along its self-motion into them).
+    Returns ``(q, position error (m), rotation error (rad))``."""
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    n = robot.n
+
+    def step(_, q):
+        keep = keeper(q[0])
+        e, cols, _ = _lm_residual(robot, target, q, keep)
+        M = fill(gram(cols, 6), q[0])
+        lam = keep(cfg.lm_factor * dot(e, e) + cfg.damping + jnp.finfo(q[0].dtype).eps * trace(M, 6))
+        fac = chol(add_diag(M, 6, lam), 6, keep)
+        y = chol_solve(fac, e, 6, keep)
+        out = []
+        for j in range(n):
+            qj = _into_limits(wrap_angle(q[j] + dot(cols[j], y)), lo[j], hi[j])
+            out.append(jnp.clip(qj, lo[j], hi[j]))
+        return tuple(out)
+
+    q = jax.lax.fori_loop(0, cfg.iters, step, tuple(q0))
+    e, _, ang = _lm_residual(robot, target, q, keeper(q[0]))
+    return q, jnp.sqrt(dot(e[:3], e[:3])), ang
+
+
+def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK) -> NumericIKSolution:
+    """Multi-start Levenberg-Marquardt from ``cfg.seeds`` fixed starts, deduplicated into up to
+    ``cfg.branches`` distinct solutions (seed order: ``q_ref``'s solution first when it converges).
+
+    Every branch is finite: one without a solution holds the best start's end point and
+    ``reachable = False``. Solutions lie in the limits by construction (``_lm_solve``), so
+    ``within_limits`` is True wherever ``reachable`` is.
+    """
+    n, S, B = robot.n, cfg.seeds, cfg.branches
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    width = jnp.minimum(hi - lo, _TWO_PI)
+    h = jnp.asarray(halton(S, n) - 0.5, T.dtype)
+    seeds = 0.5 * (lo + hi) + h * width  # (S, n)
+    if q_ref is not None:
+        seeds = seeds.at[0].set(jnp.clip(jnp.asarray(q_ref, T.dtype), lo, hi))
+    target = se3.rt_from_matrix(T)
+
+    def one(q0):
+        q, ep, er = _lm_solve(robot, target, tuple(q0[j] for j in range(n)), cfg)
+        return jnp.stack(q), ep + er
+
+    Q, res = jax.vmap(one)(seeds)  # (S, n), (S,)
+    ok = (res < cfg.tol) & jnp.all(jnp.isfinite(Q), axis=-1)
+    # Distinct: no earlier converged start within distinct_rad in every joint (mod 2 pi).
+    near = jnp.all(jnp.abs(wrap_angle(Q[:, None, :] - Q[None, :, :])) < cfg.distinct_rad, axis=-1)
+    earlier = jnp.asarray(np.tril(np.ones((S, S), bool), -1))
+    first = ok & ~jnp.any(near & earlier & ok[None, :], axis=-1)
+    rank = jnp.cumsum(first) - 1
+    pick = first[None, :] & (rank[None, :] == jnp.arange(B)[:, None])  # (B, S)
+    found = jnp.any(pick, axis=-1)
+    best = Q[jnp.argmin(jnp.where(jnp.isfinite(res), res, jnp.inf))]
+    q = jnp.where(found[:, None], jnp.sum(jnp.where(pick[:, :, None], Q[None], 0.0), axis=1), best)
+    if q_ref is not None:
+        q = shift_into_limits(q, lo, hi, jnp.asarray(q_ref, q.dtype))
+    if polish_steps:
+        q = jnp.where(found[:, None], _polish(robot, T, q, polish_steps), q)
+    inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
+    return NumericIKSolution(tuple(tuple(q[b, j] for b in range(B)) for j in range(n)),
+                             tuple(found[b] for b in range(B)), tuple(inl[b] for b in range(B)))
+
+
+def _numeric_cfg(robot: Robot) -> NumericIK:
+    return robot.numeric_ik or NumericIK()
+
+
+def ik_solver(robot: Robot) -> str:
+    """The solver ``ik`` uses for ``robot`` (static, from the structure alone): ``"spherical_wrist"``
+    or ``"three_parallel"`` (closed forms, every branch) or ``"numeric"`` (``NumericIK``: an arm
+    with no closed form here, or ``robot.numeric_ik`` set)."""
+    if robot.numeric_ik is not None:
+        return "numeric"
+    if _spherical_structure(robot):
+        return "spherical_wrist"
+    if _three_parallel_structure(robot):
+        return "three_parallel"
+    return "numeric"
+
+
 def ik_family(robot: Robot, tol: float = 1e-6) -> str:
     """The structure of ``robot``'s chain that decides its IK (host call, from the geometry at a
     generic configuration, never from the arm's name or convention):
@@ -455,21 +681,10 @@ def _three_parallel_structure(robot: Robot) -> bool:
 
 
 def check_supported(robot: Robot) -> None:
-    """Raise ``ValueError`` if ``robot``'s static structure has no closed-form solve here."""
-    al = robot.alpha
-    ok = _spherical_structure(robot) or _three_parallel_structure(robot)
-    if not ok:
-        traced = isinstance(robot.qlim, jax.core.Tracer)  # the geometry needs concrete numbers
-        family = "?" if traced else ik_family(robot)
-        shape = f"{robot.convention} convention, {robot.n} joints"
-        if robot.convention == "standard":
-            shape += f", alpha = {[round(math.degrees(x), 3) for x in al]} deg"
-        raise ValueError(
-            f"robot {robot.name!r}: no IK solver in jaxvis yet for this arm (IK family {family!r}, {shape}); "
-            "closed-form IK covers spherical wrists in standard DH, alpha = (+-90, 0, +-90, +-90, +-90, 0) deg, "
-            "and three parallel axes with Universal Robots' alpha = (90, 0, 0, 90, -90, 0) deg. "
-            "FK, Jacobians, visibility and the servo work on any arm."
-        )
+    """Raise ``ValueError`` if ``ik`` cannot solve ``robot`` at all: today every serial revolute
+    arm of 1 or more joints is solved, in closed form or numerically (``ik_solver``)."""
+    if robot.n < 1:
+        raise ValueError(f"robot {robot.name!r}: has no joints, nothing to solve")
 
 
 def check_spherical_wrist(robot: Robot, tol: float = 1e-9) -> None:
@@ -477,7 +692,6 @@ def check_spherical_wrist(robot: Robot, tol: float = 1e-9) -> None:
     structure ``check_supported`` asks for. A robot failing it would get wrong closed-form IK
     silently, so every host edge that leads to ``ik`` calls this (``planning.validate``,
     ``scenarios.sample``, and ``ik`` itself when the lengths are concrete, via ``check_closed_form``)."""
-    check_supported(robot)
     if not _spherical_structure(robot):
         raise ValueError(f"robot {robot.name!r}: not a spherical-wrist structure (alpha = "
                          f"{[round(math.degrees(x), 3) for x in robot.alpha]} deg)")
@@ -487,27 +701,36 @@ def check_spherical_wrist(robot: Robot, tol: float = 1e-9) -> None:
         if abs(val) > tol:
             raise ValueError(
                 f"robot.{name}: must be 0 for a spherical wrist (the closed-form IK needs the last three "
-                f"axes to meet in a point), got {val:.6g} m; this arm has no IK solver in jaxvis yet"
+                f"axes to meet in a point), got {val:.6g} m; {_NUMERIC_HINT}"
             )
 
 
+_NUMERIC_HINT = ("solve this arm numerically with dataclasses.replace(robot, numeric_ik=jaxvis.NumericIK()) "
+                 "(the closed form's structure is read from alpha alone, its lengths are checked here)")
+
+
 def check_closed_form(robot: Robot, tol: float = 1e-9) -> None:
-    """Host-edge check that ``ik``'s closed form fits ``robot`` exactly (structure and lengths):
-    a spherical wrist (``check_spherical_wrist``), or Universal Robots' three parallel axes with
-    ``a1 = a4 = a5 = a6 = d2 = d3 = 0``. Raises ``ValueError`` naming the field otherwise."""
+    """Host-edge check that the closed form ``ik`` picks from the static structure fits
+    ``robot``'s lengths too: a spherical wrist (``check_spherical_wrist``), or Universal Robots'
+    three parallel axes with ``a1 = a4 = a5 = a6 = d2 = d3 = 0``. A numerically solved arm passes.
+    Raises ``ValueError`` naming the field otherwise (a wrong closed form would be silent)."""
     check_supported(robot)
-    if _spherical_structure(robot):
+    solver = ik_solver(robot)
+    if solver == "numeric":
+        return None
+    if solver == "spherical_wrist":
         return check_spherical_wrist(robot, tol)
     a, d = np.asarray(robot.a), np.asarray(robot.d)
     for name, val in (("a[0]", a[0]), ("a[3]", a[3]), ("a[4]", a[4]), ("a[5]", a[5]), ("d[1]", d[1]), ("d[2]", d[2])):
         if abs(val) > tol:
             raise ValueError(
                 f"robot.{name}: must be 0 for the three-parallel-axes closed form (Universal Robots' "
-                f"structure), got {val:.6g} m; this arm has no IK solver in jaxvis yet"
+                f"structure), got {val:.6g} m; {_NUMERIC_HINT}"
             )
     for name, val in (("a[1]", a[1]), ("a[2]", a[2]), ("d[5]", d[5])):
         if abs(val) <= tol:
-            raise ValueError(f"robot.{name}: must be nonzero for the three-parallel-axes closed form, got 0")
+            raise ValueError(f"robot.{name}: must be nonzero for the three-parallel-axes closed form, got 0; "
+                             f"{_NUMERIC_HINT}")
 
 
 def branch_labels(robot: Robot) -> tuple[str, ...]:
@@ -515,9 +738,14 @@ def branch_labels(robot: Robot) -> tuple[str, ...]:
 
     "up" means the elbow (frame 2 origin) lies above the shoulder-to-wrist line when the
     base is upright; it follows from the static signs of ``alpha1`` and the branch signs.
+    The numeric solver's branches are distinct solutions in the order found, ``"solution k"``:
+    branch k of one pose has no relation to branch k of another.
     """
     check_supported(robot)
-    if _three_parallel_structure(robot):
+    solver = ik_solver(robot)
+    if solver == "numeric":
+        return tuple(f"solution {b}" for b in range(_numeric_cfg(robot).branches))
+    if solver == "three_parallel":
         # b = 4 shoulder + 2 wrist + elbow; each the sign taken for one square root (ik's notes)
         return tuple(f"shoulder{'+-'[b // 4]}/wrist{'+-'[(b // 2) % 2]}/elbow{'+-'[b % 2]}" for b in range(8))
     s_a1 = _trig(robot.alpha[0])[1]

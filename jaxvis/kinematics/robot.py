@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from functools import partial
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -33,13 +34,16 @@ from jaxvis._xla import fold_add, fold_mul, sincos
 from jaxvis.kinematics import se3, urdf
 from jaxvis.kinematics.se3 import Rt
 
+if TYPE_CHECKING:
+    from jaxvis.kinematics.ik import NumericIK
+
 CONVENTIONS = ("standard", "modified", "chain")
 
 
 @partial(
     jax.tree_util.register_dataclass,
     data_fields=["d", "a", "offset", "qlim", "qd_max", "qdd_max", "T_base", "T_tool", "p_joint"],
-    meta_fields=["alpha", "name", "convention", "R_joint", "axis"],
+    meta_fields=["alpha", "name", "convention", "R_joint", "axis", "numeric_ik"],
 )
 @dataclasses.dataclass(frozen=True)
 class Robot:
@@ -51,6 +55,11 @@ class Robot:
     (static tuple of n floats, rad). Chains: ``p_joint`` ``(n, 3)`` m, ``R_joint`` (static: n
     row-major 9-tuples) and ``axis`` (static: n unit 3-tuples); their ``d``, ``a`` are ``None``.
     Build with ``from_dh``, ``from_urdf``, ``from_chain`` or ``from_toolbox``.
+
+    ``numeric_ik`` (static): ``None`` solves IK in closed form where the static structure has
+    one and with the default ``jaxvis.kinematics.ik.NumericIK`` otherwise; a ``NumericIK``
+    forces the numeric solver with those settings everywhere the arm's IK is solved
+    (``dataclasses.replace(robot, numeric_ik=jv.NumericIK(branches=16))``).
     """
 
     d: Array | None
@@ -67,6 +76,7 @@ class Robot:
     p_joint: Array | None = None
     R_joint: tuple = ()
     axis: tuple = ()
+    numeric_ik: NumericIK | None = None
 
     @property
     def n(self) -> int:
@@ -226,10 +236,11 @@ class Robot:
         else:
             T_joint = [np.eye(4)] + [fixed(i) for i in range(n - 1)]
             tail = fixed(n - 1)
-        return Robot.from_chain(np.stack(T_joint), np.tile([0.0, 0.0, 1.0], (n, 1)), qlim=np.asarray(self.qlim),
-                                qd_max=np.asarray(self.qd_max), qdd_max=np.asarray(self.qdd_max),
-                                T_base=np.asarray(self.T_base), T_tool=tail @ np.asarray(self.T_tool, float),
-                                name=self.name, dtype=self.dtype)
+        chain = Robot.from_chain(np.stack(T_joint), np.tile([0.0, 0.0, 1.0], (n, 1)), qlim=np.asarray(self.qlim),
+                                 qd_max=np.asarray(self.qd_max), qdd_max=np.asarray(self.qdd_max),
+                                 T_base=np.asarray(self.T_base), T_tool=tail @ np.asarray(self.T_tool, float),
+                                 name=self.name, dtype=self.dtype)
+        return dataclasses.replace(chain, numeric_ik=self.numeric_ik)
 
     def astype(self, dtype) -> Robot:
         """The same robot with every traced leaf cast to ``dtype``."""

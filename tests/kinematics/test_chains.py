@@ -255,13 +255,13 @@ def test_ik_family_from_the_geometry_and_clear_refusals():
     assert jv.ik_family(bent) == "general"
     T = np.asarray(jv.fk(jv.robots.ur5e(), np.full(6, 0.3)))
     jv.ik(jv.robots.ur5e(), T)  # three parallel axes in UR's DH: solved in closed form
-    with pytest.raises(ValueError, match="robot 'UR5e': no IK solver in jaxvis yet.*'three_parallel', chain"):
-        jv.ik(jv.Robot.from_urdf(DATA / "ur5e.urdf", name="UR5e"), T)
-    with pytest.raises(ValueError, match="robot 'Panda': no IK solver in jaxvis yet.*'redundant', modified convention"):
-        jv.ik(jv.robots.panda(), np.eye(4))
-    with pytest.raises(ValueError, match="'spherical_wrist', chain convention"):
-        jv.ik(jv.Robot.from_urdf(DATA / "crs_a465.urdf"), T)
-    with pytest.raises(ValueError, match=r"robot\.a\[4\]: must be 0 for a spherical wrist"):
+    # chains and redundant arms: the numeric solver, visibly
+    for robot in (jv.Robot.from_urdf(DATA / "ur5e.urdf"), jv.Robot.from_urdf(DATA / "crs_a465.urdf"),
+                  jv.robots.panda()):
+        assert jv.ik_solver(robot) == "numeric"
+    assert jv.ik_solver(jv.robots.ur5e()) == "three_parallel"
+    # alpha says spherical wrist but a5 != 0: refused by name, with the way out
+    with pytest.raises(ValueError, match=r"robot\.a\[4\]: must be 0 for a spherical wrist.*numeric_ik"):
         jv.ik(bent, T)
 
 

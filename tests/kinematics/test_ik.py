@@ -383,19 +383,17 @@ def test_branch_labels_are_geometrically_right(name, rng):
 # --------------------------------------------------------------------------- supported structure
 
 
-def test_check_supported_rejects_other_alpha(crs):
-    bad = jv.robots.crs_a465(alpha=np.array([90, 90, 90, -90, 90, 0]) * DEG)
-    with pytest.raises(ValueError, match=r"^robot 'CRS-A465': no IK solver in jaxvis yet .*alpha = \[90\.0, 90\.0"):
-        jv.ik(bad, np.eye(4))
-    with pytest.raises(ValueError, match=r"^robot 'CRS-A465': no IK solver"):
-        jv.branch_labels(bad)
-    bad1 = jv.robots.crs_a465(alpha=np.array([45, 0, 90, -90, 90, 0]) * DEG)
-    with pytest.raises(ValueError, match=r"^robot 'CRS-A465': no IK solver"):
-        ik_mod.check_supported(bad1)
-    five = jv.Robot.from_dh(d=np.zeros(5), a=np.zeros(5), alpha=np.zeros(5))
-    with pytest.raises(ValueError, match=r"^robot 'robot': no IK solver in jaxvis yet .*standard convention, 5 joints"):
-        jv.ik(five, np.eye(4))
-    ik_mod.check_supported(crs)  # the catalogue arm passes
+def test_arms_without_a_closed_form_go_numeric(crs):
+    """An alpha pattern no closed form claims is solved numerically, never by a wrong closed form."""
+    for alpha in ([90, 90, 90, -90, 90, 0], [45, 0, 90, -90, 90, 0]):
+        other = jv.robots.crs_a465(alpha=np.array(alpha) * DEG)
+        assert ik_mod.ik_solver(other) == "numeric"
+        ik_mod.check_supported(other)
+        ik_mod.check_closed_form(other)  # nothing to check: no closed form is used
+        assert jv.branch_labels(other)[:2] == ("solution 0", "solution 1")
+    five = jv.Robot.from_dh(d=np.zeros(5), a=np.full(5, 0.2), alpha=np.zeros(5))
+    assert ik_mod.ik_solver(five) == "numeric"
+    assert ik_mod.ik_solver(crs) == "spherical_wrist"
 
 
 def test_check_spherical_wrist():
@@ -407,13 +405,18 @@ def test_check_spherical_wrist():
         ik_mod.check_spherical_wrist(jv.robots.crs_a465(d=[0.3302, 0, 0, 0.3302, 0.02, 0.0762]))
 
 
-def test_check_supported_rejects_nonzero_alpha6():
-    """The wrist solve reads R36's third column as z5, which holds only for alpha6 = 0."""
+def test_nonzero_alpha6_is_not_taken_for_a_spherical_wrist():
+    """The wrist solve reads R36's third column as z5, which holds only for alpha6 = 0: an arm
+    with alpha6 = 90 deg goes to the numeric solver and its solutions reach the pose."""
     robot = jv.robots.crs_a465(alpha=np.array([90, 0, 90, -90, 90, 90]) * DEG)
-    with pytest.raises(ValueError, match=r"IK family 'spherical_wrist'.*alpha = \[90\.0, 0\.0, 90\.0, -90\.0, 90\.0, 90\.0\] deg"):
-        ik_mod.check_supported(robot)
-    with pytest.raises(ValueError, match=r"^robot 'CRS-A465': no IK solver"):
-        jv.ik(robot, np.eye(4))
+    assert ik_mod.ik_solver(robot) == "numeric"
+    q = np.array([0.3, -0.4, 0.9, 0.2, -0.7, 0.5])
+    T = np_fk(robot, q)
+    sol = jv.ik(robot, T)
+    assert not sol.complete and sol.n_branches == 8
+    Q, ok = np.asarray(sol.q), np.asarray(sol.valid)
+    assert ok.any() and _angle_dist(Q[ok], q).min() < 1e-6
+    assert max(_pose_err(robot, Q[b], T) for b in np.nonzero(ok)[0]) < 1e-9
 
 
 @pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
@@ -619,7 +622,7 @@ def test_ur_structure_checks():
     ik_mod.check_closed_form(UR["ur5e"])
     with pytest.raises(ValueError, match=r"robot\.d\[1\]: must be 0 for the three-parallel-axes closed form"):
         ik_mod.check_closed_form(jv.robots.ur5e(d=[0.1625, 0.01, 0, 0.1333, 0.0997, 0.0996]))
-    with pytest.raises(ValueError, match=r"robot\.d\[1\]: must be 0"):
+    with pytest.raises(ValueError, match=r"robot\.d\[1\]: must be 0.*numeric_ik=jaxvis\.NumericIK\(\)"):
         jv.ik(jv.robots.ur5e(d=[0.1625, 0.01, 0, 0.1333, 0.0997, 0.0996]), np.eye(4))
     with pytest.raises(ValueError, match="not a spherical-wrist structure"):
         ik_mod.check_spherical_wrist(UR["ur5e"])
