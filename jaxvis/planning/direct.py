@@ -1,7 +1,7 @@
 """Direct moves (paper section IV): every IK branch x every scheme, and eq. (7)'s choice.
 
-For one scenario, all 8 goal branches and all configured interpolation schemes are
-simulated, sampled densely and at the camera frame rate, and reduced to per-path margins.
+For one scenario, all the goal's IK branches (8 for the closed forms, ``B`` below) and all
+configured interpolation schemes are simulated, sampled densely and at the camera frame rate, and reduced to per-path margins.
 The chosen move is the valid branch whose whole dense path keeps every target point inside
 the image minus ``border_px``, with the least joint travel ``||q_goal - q_initial||``.
 """
@@ -50,9 +50,9 @@ class PathReport(NamedTuple):
 class DirectResult(NamedTuple):
     """All paths of one scenario and the eq. (7) selection.
 
-    ``paths``: a ``PathReport`` whose fields are ``(n_schemes, 8)``; ``q_goal`` ``(8, n)``;
-    ``branch_valid`` ``(8,)`` (reachable and within limits); ``joint_travel`` ``(8,)`` rad;
-    ``visible`` ``(n_schemes, 8)``; ``best_branch`` ``(n_schemes,)`` (``-1``: none);
+    ``paths``: a ``PathReport`` whose fields are ``(n_schemes, B)``; ``q_goal`` ``(B, n)``;
+    ``branch_valid`` ``(B,)`` (reachable and within limits); ``joint_travel`` ``(B,)`` rad;
+    ``visible`` ``(n_schemes, B)``; ``best_branch`` ``(n_schemes,)`` (``-1``: none);
     ``scheme`` / ``branch`` the overall choice (``-1``: no direct move).
     """
 
@@ -167,11 +167,12 @@ def evaluate_direct(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConf
     reports = {}
     if joint:
         segs = [jax.vmap(lambda q1, sch=sch: segment(robot, sch, q0, q1, cfg))(q_goal) for sch in joint]
-        segs = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *segs)  # (K * 8, ...)
+        segs = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *segs)  # (K * B, ...)
         q1s = jnp.tile(q_goal, (len(joint), 1))
         flat = jax.vmap(lambda q1, seg: segment_report(robot, cam, view, q0, q1, seg, cfg))(q1s, segs)
+        B = q_goal.shape[0]  # the IK's branch count: 8 for the closed forms
         for k, sch in enumerate(joint):
-            reports[sch] = jax.tree_util.tree_map(lambda x, k=k: x[8 * k : 8 * (k + 1)], flat)
+            reports[sch] = jax.tree_util.tree_map(lambda x, k=k: x[B * k : B * (k + 1)], flat)
     if "cartesian" in cfg.schemes:
         reports["cartesian"] = jax.vmap(lambda q1: _cartesian_report(robot, cam, view, q0, q1, cfg))(q_goal)
     paths = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[reports[sch] for sch in cfg.schemes])

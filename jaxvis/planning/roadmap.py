@@ -5,8 +5,8 @@ leaves the servo no null space to avoid them), and its eq. (13) waypoints inheri
 stages here search a graph whose nodes are in-limit IK branches of camera poses that see the
 whole target (with the border), joined by the waypoint scheme's segments:
 
-* ``branch_waypoints``: the camera poses of the servo path at evenly spaced steps, all 8 IK
-  branches of each (turned into the limits nearest the servo's own values), in layers between
+* ``branch_waypoints``: the camera poses of the servo path at evenly spaced steps, all the IK
+  branches of each (8 for the closed forms, ``NumericIK.branches`` otherwise) (turned into the limits nearest the servo's own values), in layers between
   the start and the goal branches; a dynamic program over (layer, branch) picks the sequence
   of least joint travel whose segments all pass.
 * ``roadmap``: camera poses sampled around the target (distances and directions around the
@@ -176,16 +176,16 @@ def _branch_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q
     and the goal branches; returns ``(path (M + 2, n), count, goal branch, chained, nodes, edges,
     path waypoints)``."""
     n = q0.shape[0]
-    M = q_servo.shape[0]
+    M, B = sol_q.shape[:2]  # B: the IK's branch count (8 for the closed forms)
     seen = jax.vmap(lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
-    layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, 8, n)), sol_q, direct.q_goal[None]])  # (M + 2, 8, n)
-    layers_ok = jnp.concatenate([(jnp.arange(8) == 0)[None], sol_valid & seen[:, None], direct.branch_valid[None]])
-    qa = jnp.broadcast_to(layers_q[:-1, :, None], (M + 1, 8, 8, n)).reshape(-1, n)
-    qb = jnp.broadcast_to(layers_q[1:, None, :], (M + 1, 8, 8, n)).reshape(-1, n)
+    layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, B, n)), sol_q, direct.q_goal[None]])  # (M + 2, B, n)
+    layers_ok = jnp.concatenate([(jnp.arange(B) == 0)[None], sol_valid & seen[:, None], direct.branch_valid[None]])
+    qa = jnp.broadcast_to(layers_q[:-1, :, None], (M + 1, B, B, n)).reshape(-1, n)
+    qb = jnp.broadcast_to(layers_q[1:, None, :], (M + 1, B, B, n)).reshape(-1, n)
     edge_ok = _segments_check(robot, cam, view, cfg, qa, qb, cfg.roadmap.edge_samples)
-    edge_ok = edge_ok.reshape(M + 1, 8, 8) & layers_ok[:-1, :, None] & layers_ok[1:, None, :]
+    edge_ok = edge_ok.reshape(M + 1, B, B) & layers_ok[:-1, :, None] & layers_ok[1:, None, :]
     w = jnp.where(edge_ok, jnp.linalg.norm(layers_q[1:, None] - layers_q[:-1, :, None], axis=-1), jnp.inf)
-    cost = jnp.where(jnp.arange(8) == 0, 0.0, jnp.inf).astype(q0.dtype)
+    cost = jnp.where(jnp.arange(B) == 0, 0.0, jnp.inf).astype(q0.dtype)
     back = []
     for lay in range(M + 1):  # forward: cost of the best chain to each branch of the next layer
         c = cost[:, None] + w[lay]
@@ -255,7 +255,8 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     # ``nodes`` of the good candidates, at random (noise in [0, 1) below the validity bit).
     score = ok_cand.astype(dt) + jax.random.uniform(k_pick, ok_cand.shape, dt)
     _, chosen = jax.lax.top_k(score, rc.nodes)
-    q_nodes = jnp.concatenate([q0[None], direct.q_goal, q_cand[chosen]])  # (V, n): start, 8 goals, samples
+    B = direct.q_goal.shape[0]  # the goal's IK branches (8 for the closed forms)
+    q_nodes = jnp.concatenate([q0[None], direct.q_goal, q_cand[chosen]])  # (V, n): start, B goals, samples
     valid = jnp.concatenate([jnp.ones((1,), bool), direct.branch_valid, ok_cand[chosen]])
     V = q_nodes.shape[0]
     D = jnp.linalg.norm(q_nodes[:, None] - q_nodes[None, :], axis=-1)
@@ -264,8 +265,8 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     k = min(rc.neighbors, V - 1)
     k_end = min(2 * rc.neighbors, V - 1)
     _, nbr = jax.lax.top_k(-D, k)  # (V, k) nearest
-    _, nbr_end = jax.lax.top_k(-D[:9], k_end)  # (9, k_end): the start and goal branches reach further
-    src = jnp.concatenate([jnp.repeat(jnp.arange(V), k), jnp.repeat(jnp.arange(9), k_end)])
+    _, nbr_end = jax.lax.top_k(-D[:B + 1], k_end)  # (B + 1, k_end): the start and goal branches reach further
+    src = jnp.concatenate([jnp.repeat(jnp.arange(V), k), jnp.repeat(jnp.arange(B + 1), k_end)])
     dst = jnp.concatenate([nbr.reshape(-1), nbr_end.reshape(-1)])
     # Each joined pair once (a neighbour list often holds a node whose list holds it back), the
     # shortest first where they exceed the capacity: three quarters of the listed edges.
@@ -289,7 +290,7 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
 
     dist, _, _ = jax.lax.while_loop(lambda s: s[1] & (s[2] < V), body, (dist0, jnp.asarray(True), jnp.int32(0)))
     pred = jnp.argmin(dist[:, None] + W, axis=0).astype(jnp.int32)
-    goal_cost = jnp.where((jnp.arange(V) >= 1) & (jnp.arange(V) <= 8), dist, jnp.inf)
+    goal_cost = jnp.where((jnp.arange(V) >= 1) & (jnp.arange(V) <= B), dist, jnp.inf)
     t = jnp.argmin(goal_cost).astype(jnp.int32)
     connected = jnp.isfinite(goal_cost[t])
     # Walk back from the goal (at most V nodes), then keep ``path_nodes`` of the path's nodes,
@@ -361,7 +362,7 @@ def branch_waypoints(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanCon
                      servo_q: Array, steps_used: Array) -> Completion:
     """Branch-aware waypoints on the servo path ``servo_q`` ``(steps + 1, n)`` alone (jittable).
 
-    ``2**max_depth - 1`` camera poses at evenly spaced steps (as many as the paper's waypoints); each pose's 8 IK branches
+    ``2**max_depth - 1`` camera poses at evenly spaced steps (as many as the paper's waypoints); each pose's IK branches
     (nearest the servo's own values by whole turns) form a layer; the start and the valid goal
     branches close the chain; a dynamic program over (layer, branch) picks the least-travel
     chain of passing segments, which is then shortcut.
@@ -376,7 +377,7 @@ def roadmap(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dire
 
     ``2 * nodes`` views are drawn (``sample_views``) and solved for all their IK branches; with
     the servo path's configurations, ``nodes`` of the in-limit branches of views that see the
-    target are kept at random, beside the start and the 8 goal branches. Each node is joined to
+    target are kept at random, beside the start and the goal's IK branches. Each node is joined to
     its ``neighbors`` nearest, and the start and goal branches to ``2 * neighbors``.
     """
     rc = dataclasses.replace(cfg.roadmap, branch_waypoints=False, roadmap=True)

@@ -194,7 +194,7 @@ def _one(robot: Robot, cam: Camera, key, o: dict, dtype):
         v0, v1 = sol0.valid, sol1.valid
         lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
         if o["initial_branch"] == "random":  # uniformly one of the in-limit branches
-            score = jnp.where(v0, jax.random.uniform(k_branch, (8,), dtype), -1.0)
+            score = jnp.where(v0, jax.random.uniform(k_branch, v0.shape, dtype), -1.0)
         else:  # the in-limit branch whose nearest joint limit is farthest (normalized by range)
             room = jnp.min(jnp.minimum(sol0.q - lo, hi - sol0.q) / (hi - lo), axis=-1)
             score = jnp.where(v0, room, -1.0)
