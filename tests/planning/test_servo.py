@@ -331,3 +331,40 @@ def test_config_validation():
         S.ServoConfig(depth="median")
     with pytest.raises(ValueError, match="ServoConfig.steps"):
         S.ServoConfig(steps=0)
+
+
+def test_redundant_arm_avoids_its_limits_in_the_null_space():
+    """Panda (7 joints): the joint-limit task adds ``dt (I - J^+ J) z`` to each step, with ``z``
+    the descent direction of the squared normalized distance to the limits' middle (checked
+    against numpy's pseudo-inverse at the first step): it moves no camera coordinate, lowers the
+    cost, and leaves the image path as it was. On a 6-joint arm the setting has nothing to act
+    on, and the servo is bitwise unchanged."""
+    panda = jv.robots.panda()
+    q0 = np.array([2.2, -0.4, 1.8, -2.7, 0.1, 2.0, 2.4])  # several joints near their limits
+    sc = _robot_scenario(panda, q0, [0.08, -0.05, 0.06, 0.1, -0.08, 0.1, 0.15])
+    gain, dt = 2.0, 0.05
+    off = servo(panda, CAM, sc, S.ServoConfig(gain=2.0, steps=STEPS, limit_gain=0.0))
+    on = servo(panda, CAM, sc, S.ServoConfig(gain=2.0, steps=STEPS, limit_gain=gain))
+    assert bool(off.converged) and bool(on.converged)
+    assert float(np.abs(np.asarray(on.damping)).max()) == 0.0  # mu = 0: J^+ is the pseudo-inverse
+    lo, hi = np.asarray(panda.qlim).T
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    z = -gain * (q0 - mid) / half**2
+    J = np.asarray(S.camera_jacobian(panda, sc.T_ee_cam, q0))
+    step = np.asarray(on.q[1]) - np.asarray(off.q[1])
+    np.testing.assert_allclose(step, dt * (np.eye(7) - np.linalg.pinv(J) @ J) @ z, atol=1e-12)
+    assert np.abs(J @ step).max() < 1e-12 * np.abs(step).max() + 1e-15
+    assert np.dot((q0 - mid) / half**2, step) < 0  # downhill
+    np.testing.assert_allclose(np.asarray(on.uv[:60]), np.asarray(off.uv[:60]), atol=0.01 * float(off.error_px[0]))
+
+    def cost(q):
+        return float(np.sum(((np.asarray(q) - mid) / half) ** 2))
+
+    print(f"Panda servo: limit cost {cost(off.q[-1]):.4f} without the null-space task, {cost(on.q[-1]):.4f} with, "
+          f"{int(on.steps_used)} steps")
+    assert cost(on.q[-1]) < cost(off.q[-1])
+    crs = jv.robots.crs_a465()
+    sc6 = _robot_scenario(crs, Q0, [0.05, -0.04, 0.03, 0.1, -0.05, 0.2])
+    a = servo(crs, CAM, sc6, S.ServoConfig(gain=2.0, steps=STEPS, limit_gain=0.0))
+    b = servo(crs, CAM, sc6, S.ServoConfig(gain=2.0, steps=STEPS, limit_gain=1.0))
+    assert all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(a, b))

@@ -42,7 +42,7 @@ DEPTH_MODES = ("current", "desired", "mean")
 
 @partial(
     jax.tree_util.register_dataclass,
-    data_fields=["gain", "dt", "damping_max", "damping_eps", "tolerance_px", "stall_px", "border_px"],
+    data_fields=["gain", "dt", "damping_max", "damping_eps", "tolerance_px", "stall_px", "border_px", "limit_gain"],
     meta_fields=["steps", "depth"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -51,8 +51,12 @@ class ServoConfig:
     damping ``mu``), ``damping_eps`` (``sigma_min`` below which damping starts),
     ``tolerance_px`` (converged when the max feature error is below it, px), ``stall_px``
     (local minimum when the error decreases by less than this per step at the end, px),
-    ``border_px`` (forbidden image border for the lost-view flag, px). Static: ``steps``
-    (scan length), ``depth`` (``"current" | "desired" | "mean"``, see the module notes).
+    ``border_px`` (forbidden image border for the lost-view flag, px), ``limit_gain`` (rad/s:
+    on an arm of more than 6 joints, the secondary joint velocity ``-limit_gain (q - q_mid) /
+    half_range`` towards the middle of the limits, projected into the null space of the image
+    task so the image motion is unchanged; 0 turns it off; a 6-joint arm has no null space and
+    skips it, statically). Static: ``steps`` (scan length), ``depth`` (``"current" | "desired" |
+    "mean"``, see the module notes).
     """
 
     gain: Array = 0.5
@@ -62,6 +66,7 @@ class ServoConfig:
     tolerance_px: Array = 0.5
     stall_px: Array = 1e-3
     border_px: Array = 0.0
+    limit_gain: Array = 2.0
     steps: int = 500
     depth: str = "current"
 

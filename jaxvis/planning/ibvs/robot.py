@@ -7,6 +7,11 @@ unrolled Cholesky), where ``mu^2 = (1 - (sigma_min / damping_eps)^2) damping_max
 ``sigma_min < damping_eps`` and 0 otherwise (Chiaverini & Siciliano 1994; ``mu^2`` is used as
 is, not squared again); then ``q <- q + dt qdot``.
 
+Redundancy (more than 6 joints): ``qdot += (I - J^# J) z`` with ``z = -limit_gain (q - q_mid) /
+half_range``, the gradient step of the squared normalized distance to the middle of the joint
+limits (Liegeois 1977) projected into the null space of the image task, so the image moves as
+without it (exactly where ``mu = 0``). It costs one more triangular solve with the same factor.
+
 ``sigma_min`` estimate: the smallest eigenvalue of ``M = J J^T`` by ``SIGMA_ITERS`` inverse
 power iterations (each one solve with the Cholesky factor of ``M + t I`` already needed for
 nothing else, so one extra factorization per step), warm-started from the previous step's
@@ -101,6 +106,7 @@ def servo(robot: Robot, cam: Camera, scenario: Scenario, cfg: ServoConfig = Serv
     T_flange_cam = se3.rt_inverse(T_cam_flange)
     desired = features(cam, desired_points(scenario))
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    mid, inv_half2 = 0.5 * (lo + hi), 4.0 / (hi - lo) ** 2
     N = len(desired)
 
     def look(q, keep=ident):
@@ -119,7 +125,13 @@ def servo(robot: Robot, cam: Camera, scenario: Scenario, cfg: ServoConfig = Serv
         M = {k: keep(x) for k, x in fill(gram(cols, 6), q[0]).items()}
         fac, mu2, _, evec_new = dls_weights(M, evec, cfg.damping_max, cfg.damping_eps, keep=keep)
         y = chol_solve(fac, v, 6, keep)
-        qdot = jnp.stack([dot(c, y) for c in cols])
+        qdot = [dot(c, y) for c in cols]
+        if robot.n > 6:  # redundancy: joint-limit avoidance in the image task's null space
+            z = [keep(-cfg.limit_gain * (q[j] - mid[j]) * inv_half2[j]) for j in range(robot.n)]
+            Jz = [sum(cols[j][r] * z[j] for j in range(robot.n)) for r in range(6)]
+            y2 = chol_solve(fac, Jz, 6, keep)
+            qdot = [qd + zj - dot(c, y2) for qd, zj, c in zip(qdot, z, cols)]
+        qdot = jnp.stack(qdot)
         q_next = q + cfg.dt * qdot
         bad = ~(jnp.all(jnp.isfinite(q_next)) & jnp.isfinite(err))
         nan_seen = nan_seen | (bad & ~done & ~last) | (last & ~jnp.isfinite(err))
