@@ -546,6 +546,21 @@ def jacobian(robot: Robot, q: Array) -> Array:
     return jnp.stack(cols, axis=1)
 
 
+def reach_m(robot: Robot, samples: int = 4096) -> float:
+    """The arm's reach (host call, m): the largest distance from a point on joint 2's axis (the
+    shoulder) to the flange over ``samples`` fixed pseudo-random configurations in the limits
+    (clipped to one turn). The CRS A465 gives 0.711 m, the UR5e 0.969 m, the Panda 0.858 m."""
+    lo, hi = np.asarray(robot.qlim, float).T
+    u = np.random.default_rng(0).random((samples, robot.n))
+    q = jnp.asarray(np.maximum(lo, -np.pi) + u * (np.minimum(hi, np.pi) - np.maximum(lo, -np.pi)), robot.dtype)
+
+    def dist(qi):
+        _, o, _ = joint_axes(robot, qi)
+        return jnp.linalg.norm(fk(robot, qi)[:3, 3] - o[min(1, robot.n - 1)])
+
+    return float(jnp.max(jax.vmap(dist)(q)))
+
+
 def within_limits(robot: Robot, q: Array, tol: float = 0.0) -> Array:
     """``True`` where every joint of ``q`` ``(..., n)`` lies in ``qlim`` (widened by ``tol`` rad)."""
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]

@@ -5,7 +5,11 @@ A study file has four tables and one top-level key, every one optional::
     dtype = "float32"                  # or "float64"
 
     [robot]
-    model = "crs_a465"                 # or "puma560", "ur3e", "ur5e", "ur10e", "ur16e"
+    model = "crs_a465"                 # or "puma560", "ur3e", "ur5e", "ur10e", "ur16e", "panda"
+    # or your own arm from its URDF (instead of model; a path relative to this file):
+    # urdf = "my_arm.urdf"
+    # base_link = "base_link"          # optional: the chain's first and last links
+    # tip_link = "tool0"
 
     [camera]
     model = "xc_hr70"
@@ -48,7 +52,7 @@ from jaxvis.vision.cameras import XC_HR70_DEFAULT_FOCAL_MM
 #: Plan fields a sweep may vary without recompiling (traced numbers; ``servo.*`` are the
 #: ``ServoConfig``'s), and the camera's.
 TRACED_PLAN = ("border_px", "fps", "blend", "servo.gain", "servo.dt", "servo.damping_max", "servo.damping_eps",
-               "servo.tolerance_px", "servo.stall_px", "roadmap.seed", "roadmap.spread", "roadmap.distance_spread")
+               "servo.tolerance_px", "servo.stall_px", "servo.limit_gain", "roadmap.seed", "roadmap.spread", "roadmap.distance_spread")
 #: Shape settings a sweep may vary too: every value compiles its own planner (once).
 STATIC_PLAN = ("roadmap.nodes", "roadmap.neighbors", "roadmap.edge_samples")
 SWEEPABLE = TRACED_PLAN + STATIC_PLAN + ("fov_scale", "focal_mm")
@@ -56,7 +60,9 @@ SWEEPABLE = TRACED_PLAN + STATIC_PLAN + ("fov_scale", "focal_mm")
 MOVED_TO_SERVO = {"servo_gain": "gain", "servo_dt": "dt", "damping_max": "damping_max", "damping_eps": "damping_eps",
                   "tolerance_px": "tolerance_px", "servo_steps": "steps", "servo_depth": "depth"}
 
-ROBOTS = ("crs_a465", "puma560", "ur3e", "ur5e", "ur10e", "ur16e")
+ROBOTS = ("crs_a465", "puma560", "ur3e", "ur5e", "ur10e", "ur16e", "panda")
+#: ``[robot]`` keys of an arm given by its URDF file (instead of ``model``).
+URDF_KEYS = ("urdf", "base_link", "tip_link")
 CAMERAS = ("xc_hr70",)
 
 
@@ -151,8 +157,10 @@ def _check_value(key: str, default, value):
     raise ConfigError(f"config: {key}: unsupported value {value!r}")
 
 
-def resolve(user: dict | None) -> dict:
-    """Defaults overlaid with ``user`` (a parsed TOML document or a dict); checks every key."""
+def resolve(user: dict | None, base_dir=None) -> dict:
+    """Defaults overlaid with ``user`` (a parsed TOML document or a dict); checks every key.
+    ``base_dir``: where a relative ``robot.urdf`` path starts (the study file's folder; default
+    the working directory)."""
     out = defaults()
     user = {} if user is None else user
     if not isinstance(user, dict):
@@ -167,8 +175,11 @@ def resolve(user: dict | None) -> dict:
             continue
         if not isinstance(body, dict):
             raise ConfigError(f"config: [{section}] must be a table, got {body!r}")
+        if section == "robot" and any(k in body for k in URDF_KEYS):
+            out["robot"] = _urdf_robot(body, base_dir)
+            continue
         _overlay(section, out[section], body)
-    if out["robot"]["model"] not in ROBOTS:
+    if "urdf" not in out["robot"] and out["robot"]["model"] not in ROBOTS:
         raise ConfigError(f"config: robot.model must be one of {ROBOTS}, got {out['robot']['model']!r}")
     if out["camera"]["model"] not in CAMERAS:
         raise ConfigError(f"config: camera.model must be one of {CAMERAS}, got {out['camera']['model']!r}")
@@ -177,6 +188,38 @@ def resolve(user: dict | None) -> dict:
         if not v > 0 or (k == "fov_scale" and not v < 180 / _half_fov_deg(out)):
             raise ConfigError(f"config: camera.{k} must be > 0 (and keep the field of view below 180 deg), got {v!r}")
     _check_models(out)
+    return out
+
+
+def _urdf_robot(body: dict, base_dir) -> dict:
+    """The resolved ``[robot]`` of an arm given by a URDF file: its absolute path, the chain's
+    links, and the SHA-256 of the file's bytes (part of the study's identity: an edited file is a
+    different arm). The file is parsed here (pure Python), so a bad one fails before any work."""
+    import os
+
+    from jaxvis.kinematics import urdf
+
+    for key in body:
+        if key not in URDF_KEYS:
+            hint = " (give robot.model or robot.urdf, not both)" if key == "model" else ""
+            raise ConfigError(f"config: unknown key 'robot.{key}' beside robot.urdf{hint}; known: {list(URDF_KEYS)}")
+    for key in URDF_KEYS:
+        if key in body and not (isinstance(body[key], str) and body[key]):
+            raise ConfigError(f"config: robot.{key} must be a non-empty string, got {body[key]!r}")
+    if "urdf" not in body:
+        raise ConfigError("config: robot.base_link / robot.tip_link need robot.urdf (the file they name links of)")
+    path = os.path.abspath(os.path.join(os.fspath(base_dir or os.getcwd()), os.path.expanduser(body["urdf"])))
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise ConfigError(f"config: robot.urdf: cannot read {path}: {e.strerror or e}") from None
+    try:
+        urdf.read_chain(data.decode("utf-8", errors="replace"), body.get("base_link"), body.get("tip_link"))
+    except ValueError as e:
+        raise ConfigError(f"config: robot.urdf ({path}): {e}") from None
+    out = {"urdf": path, "urdf_sha256": hashlib.sha256(data).hexdigest()}
+    out.update({k: body[k] for k in ("base_link", "tip_link") if k in body})
     return out
 
 
@@ -231,7 +274,9 @@ def load(path) -> dict:
         raise ConfigError(f"config: no such file: {path}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config: {path} is not valid TOML: {e}") from None
-    return resolve(doc)
+    import os
+
+    return resolve(doc, base_dir=os.path.dirname(os.path.abspath(os.fspath(path))))
 
 
 def digest(obj) -> str:
@@ -255,17 +300,34 @@ def build(resolved: dict) -> Models:
     import jax
     import jax.numpy as jnp
 
-    from jaxvis.kinematics import robots
-
     if resolved["dtype"] == "float64" and not jax.config.jax_enable_x64:
         jax.config.update("jax_enable_x64", True)
     dt = jnp.dtype(resolved["dtype"])
-    robot = getattr(robots, resolved["robot"]["model"])(dtype=dt)
+    robot = _build_robot(resolved["robot"], dt)
     cam = camera(resolved)
     _check_models(resolved)
     plan = plan_config(resolved["plan"])
     opts = {k: (tuple(v) if isinstance(v, list) else v) for k, v in resolved["scenarios"].items()}
     return Models(robot, cam, opts, plan, resolved["dtype"])
+
+
+def _build_robot(spec: dict, dtype):
+    """The catalogue arm ``spec["model"]``, or the URDF arm, checked against the file's hash."""
+    from jaxvis.kinematics import robots
+    from jaxvis.kinematics.robot import Robot
+
+    if "urdf" not in spec:
+        return getattr(robots, spec["model"])(dtype=dtype)
+    try:
+        with open(spec["urdf"], "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise ConfigError(f"config: robot.urdf: cannot read {spec['urdf']}: {e.strerror or e}") from None
+    if hashlib.sha256(data).hexdigest() != spec["urdf_sha256"]:
+        raise ConfigError(f"config: robot.urdf: {spec['urdf']} changed since the study was configured "
+                          "(its SHA-256 differs): a different arm; start a new study for it")
+    return Robot.from_urdf(data.decode("utf-8", errors="replace"), spec.get("base_link"), spec.get("tip_link"),
+                           dtype=dtype)
 
 
 def camera(resolved: dict, focal_mm: float | None = None, fov_scale: float | None = None):

@@ -10,6 +10,11 @@ Distributions (every one an option of ``random``; angles in degrees, lengths in 
   ``U(0.30, 0.50)``, azimuth about the base z axis ``U(-target_azimuth_deg, +)`` = ``±45``,
   height ``U(target_height_m)`` = ``U(0.00, 0.15)``; yaw about the vertical ``U(-180, 180)``;
   the target is a cube of edge ``target_size_m`` = 0.2 (its 8 vertices are the points);
+* scaled to the arm: ``target_radius_m`` and ``target_height_m`` are multiplied by
+  ``reach_scale``, by default (``"auto"``) the arm's reach over the CRS A465's
+  (``kinematics.robot.reach_m``: 0.711 m), so the numbers above are the A465's and another arm
+  gets the same task in its own workspace (UR5e x1.36, UR10e x1.92, UR3e x0.84, Panda x1.21);
+  the camera distances are not scaled (they follow the lens and the target's size);
 * camera distance to the target centre, drawn independently at each end,
   ``U(distance_m)`` = ``U(0.32, 0.45)`` (with a 3 mm lens on the XC-HR70 the 20 cm cube
   fills the image at 0.3 m: nearer draws are mostly rejected);
@@ -53,9 +58,9 @@ import numpy as np
 
 from jaxvis._types import Array
 from jaxvis.batch.pool import Pool, built_once, local_devices
-from jaxvis.kinematics import se3
+from jaxvis.kinematics import robots, se3
 from jaxvis.kinematics.ik import check_closed_form, ik
-from jaxvis.kinematics.robot import Robot
+from jaxvis.kinematics.robot import Robot, reach_m
 from jaxvis.planning.problem import Scenario
 from jaxvis.vision.camera import Camera
 from jaxvis.vision.target import box_vertices
@@ -76,6 +81,7 @@ DEFAULTS = dict(
     border_px=10.0,
     attempts=32,
     initial_branch="random",
+    reach_scale="auto",
 )
 
 
@@ -109,7 +115,11 @@ def check_options(opts: dict) -> dict:
     o = {**DEFAULTS, **opts}
     out = {}
     for k, v in o.items():
-        if k == "initial_branch":
+        if k == "reach_scale":
+            if v != "auto" and not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0):
+                raise ValueError(f"scenarios.random: reach_scale must be 'auto' or a number > 0, got {v!r}")
+            out[k] = v if v == "auto" else float(v)
+        elif k == "initial_branch":
             if v not in ("random", "farthest_from_limits"):
                 raise ValueError(f"scenarios.random: initial_branch must be 'random' or 'farthest_from_limits', got {v!r}")
             out[k] = v
@@ -126,6 +136,21 @@ def check_options(opts: dict) -> dict:
             out[k] = _range(k, v)
     if out["distance_m"][0] <= 0 or out["target_size_m"] <= 0:
         raise ValueError("scenarios.random: distance_m and target_size_m must be > 0")
+    return out
+
+
+def reach_scale(robot: Robot, option="auto") -> float:
+    """The factor ``sample`` applies to the target's placement (module notes; host call)."""
+    if option != "auto":
+        return float(option)
+    return reach_m(robot) / reach_m(robots.crs_a465(dtype=robot.dtype))
+
+
+def _scaled_to(robot: Robot, o: dict) -> dict:
+    s = reach_scale(robot, o["reach_scale"])
+    out = {**o, "reach_scale": s}
+    for k in ("target_radius_m", "target_height_m"):
+        out[k] = (o[k][0] * s, o[k][1] * s)
     return out
 
 
@@ -266,6 +291,7 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
     if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
         raise ValueError(f"scenarios.random: seed must be an int in [0, 2**32), got {seed!r}")
     check_closed_form(robot)
+    o = _scaled_to(robot, o)
     dtype = robot.dtype
 
     def build():

@@ -101,6 +101,8 @@ def test_farthest_from_limits_start_has_more_room_than_random():
         ({"attempts": 0}, "attempts"),
         ({"initial_branch": "best"}, "initial_branch"),
         ({"roll_spread_deg": (0, 10)}, "roll_spread_deg"),
+        ({"reach_scale": 0.0}, "reach_scale must be 'auto' or a number > 0"),
+        ({"reach_scale": "big"}, "reach_scale"),
     ],
 )
 def test_bad_options_name_the_option(opts, match):
@@ -126,3 +128,24 @@ def test_a_generator_that_rarely_accepts_says_why():
     # A cause other than the lens gets the general advice.
     with pytest.warns(scenarios.RarelyAcceptedWarning, match=r"rarely keep the whole target inside the image"):
         jv.scenarios.random(ROBOT, CAM, 64, seed=0, attempts=1, goal_tilt_deg=(85.0, 89.0))
+
+
+@pytest.mark.slow
+def test_tasks_scale_to_the_arms_reach(draw):
+    """``reach_scale="auto"``: the A465 (the reference) draws exactly as with a factor of 1, a
+    bigger arm places the target proportionally further out, and its tasks are accepted."""
+    from jaxvis.kinematics.robot import reach_m
+
+    assert reach_m(ROBOT) == pytest.approx(0.711, abs=2e-3)
+    assert scenarios.reach_scale(ROBOT) == 1.0
+    assert scenarios.reach_scale(jv.robots.ur10e(), 0.7) == 0.7
+    same = scenarios.sample(ROBOT, CAM, N, seed=3, reach_scale=1.0)
+    for a, b in zip(jax.tree_util.tree_leaves(_np(draw)), jax.tree_util.tree_leaves(_np(same))):
+        assert np.array_equal(a, b)
+    ur10 = jv.robots.ur10e(dtype=jnp.float32)
+    s = scenarios.reach_scale(ur10)
+    assert s == pytest.approx(reach_m(ur10) / 0.711, rel=5e-3) and 1.8 < s < 2.0
+    big = scenarios.sample(ur10, CAM, 16, seed=3)
+    r = np.asarray(big.params["target_radius_m"])
+    assert (r >= 0.30 * s - 1e-5).all() and (r <= 0.50 * s + 1e-5).all()
+    assert np.asarray(big.accepted).mean() >= 0.9

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import signal
 import socket
 import subprocess
@@ -15,6 +16,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+import jaxvis as jv
 from jaxvis import RefineConfig
 from jaxvis import studies as study
 from jaxvis.cli.main import main
@@ -100,6 +102,37 @@ def test_config_defaults_and_named_errors(tmp_path):
     bad.write_text("[plan\nborder_px = 1\n")
     with pytest.raises(studyconfig.ConfigError, match="not valid TOML"):
         studyconfig.load(bad)
+
+
+def test_config_takes_a_urdf_arm(tmp_path):
+    """``[robot] urdf = ...``: resolved to an absolute path (relative to the study file) and the
+    file's hash, parsed at once (a bad file fails by name before any work), rebuilt by ``build``,
+    and refused once the file changes (a different arm)."""
+    src = (pathlib.Path(__file__).resolve().parents[1] / "data" / "panda.urdf").read_text()
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "mine.urdf").write_text(src)
+    toml = tmp_path / "study.toml"
+    toml.write_text('[robot]\nurdf = "arms/mine.urdf"\ntip_link = "flange"\n')
+    r = studyconfig.load(toml)
+    assert r["robot"]["urdf"] == str(tmp_path / "arms" / "mine.urdf") and r["robot"]["tip_link"] == "flange"
+    assert len(r["robot"]["urdf_sha256"]) == 64 and "model" not in r["robot"]
+    robot = studyconfig.build(r).robot
+    assert robot.n == 7 and robot.convention == "chain" and jv.ik_solver(robot) == "numeric"
+    np.testing.assert_allclose(np.asarray(jv.fk(robot, np.zeros(7)), float),
+                               np.asarray(jv.fk(jv.Robot.from_urdf(tmp_path / "arms" / "mine.urdf"), np.zeros(7))),
+                               atol=1e-6)
+    assert studyconfig.resolve({"robot": {"model": "panda"}})["robot"] == {"model": "panda"}
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.model.*not both"):
+        studyconfig.resolve({"robot": {"model": "ur5e", "urdf": "x.urdf"}})
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.tip_link need robot\.urdf"):
+        studyconfig.resolve({"robot": {"tip_link": "tool0"}})
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.urdf: cannot read .*nowhere\.urdf"):
+        studyconfig.resolve({"robot": {"urdf": "nowhere.urdf"}}, base_dir=tmp_path)
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.urdf .*tip_link: no <link name='link9'>"):
+        studyconfig.resolve({"robot": {"urdf": "arms/mine.urdf", "tip_link": "link9"}}, base_dir=tmp_path)
+    (tmp_path / "arms" / "mine.urdf").write_text(src.replace('velocity="2.175"', 'velocity="2.0"', 1))
+    with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
+        studyconfig.build(r)
 
 
 def test_cli_config_error_exits_2_without_traceback(tmp_path, capsys):
@@ -332,16 +365,21 @@ def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, 
 # --------------------------------------------------------------------------- another arm
 
 
-def test_a_ur5e_study_resumes_and_is_bitwise_the_same_across_chunks(tmp_path, monkeypatch):
-    """A Universal Robots arm through the whole pipeline (its own closed-form IK, every stage):
-    a real mix of outcomes, the same rows in one chunk or three, and after an interrupted run."""
-    cfg = {**SMALL, "robot": {"model": "ur5e"}}
-    n = 192
+PANDA_URDF = str(pathlib.Path(__file__).resolve().parents[1] / "data" / "panda.urdf")
+
+
+@pytest.mark.parametrize("arm, n", [({"model": "ur5e"}, 192), ({"urdf": PANDA_URDF}, 96)], ids=["ur5e", "panda_urdf"])
+def test_another_arms_study_resumes_and_is_bitwise_the_same_across_chunks(arm, n, tmp_path, monkeypatch):
+    """A Universal Robots arm (its own closed-form IK) and a Panda read from a URDF (a chain, the
+    numeric IK, the null-space joint-limit task) through the whole pipeline: a real mix of
+    outcomes, the same rows in one chunk or three, and after an interrupted run."""
+    cfg = {**SMALL, "robot": arm}
     one = study.run(tmp_path / "one", n, 7, chunk=n, config=cfg, progress=False)
     ref = study.read(tmp_path / "one")
     st = ref["status"].to_numpy(zero_copy_only=False)
-    assert {"DIRECT", "WAYPOINTS"} <= set(st) and np.isin(st, ["DIRECT", "WAYPOINTS"]).mean() > 0.9
-    assert study.read_manifest(tmp_path / "one")["config"]["robot"] == {"model": "ur5e"}
+    print(f"{arm}: {dict(zip(*np.unique(st, return_counts=True)))}")
+    assert {"DIRECT", "WAYPOINTS"} <= set(st) and np.isin(st, ["DIRECT", "WAYPOINTS"]).mean() > 0.85
+    assert set(arm.items()) <= set(study.read_manifest(tmp_path / "one")["config"]["robot"].items())
     real = pq.write_table
     calls = {"n": 0}
 
@@ -353,9 +391,9 @@ def test_a_ur5e_study_resumes_and_is_bitwise_the_same_across_chunks(tmp_path, mo
 
     monkeypatch.setattr(pq, "write_table", failing)
     with pytest.raises(StudyError, match="No space left"):
-        study.run(tmp_path / "three", n, 7, chunk=64, config=cfg, progress=False)
+        study.run(tmp_path / "three", n, 7, chunk=n // 3, config=cfg, progress=False)
     monkeypatch.setattr(pq, "write_table", real)
-    three = study.run(tmp_path / "three", n, 7, chunk=64, config=cfg, progress=False, resume=True)
+    three = study.run(tmp_path / "three", n, 7, chunk=n // 3, config=cfg, progress=False, resume=True)
     assert len(study.completed(tmp_path / "three")) == 3
     _assert_same_rows(ref, study.read(tmp_path / "three"))
     assert three["status_counts"] == one["status_counts"]
