@@ -14,7 +14,10 @@ call (compiling every stage) is reported apart, then ``repeats`` calls are timed
   visibility_panda: the 7-joint Panda (modified DH);
 * ik: ``ik`` (all 8 branches) per pose, as returned (ik_ur5e: the same on a UR5e, the
   three-parallel-axes closed form); ik_q: ``vmap(lambda T: ik(robot, T).q)``, the
-  obvious call for every branch's joints ``(N, 8, 6)``;
+  obvious call for every branch's joints ``(N, 8, 6)``; ik_numeric_ur5e: the numeric
+  multi-start IK (``NumericIK`` defaults) forced on the UR5e, its row also giving
+  ``branch_recall``, the fraction of the closed form's valid branches it finds; ik_panda: the
+  numeric IK of the 7-joint Panda (no closed form in jaxvis);
 * evaluation: ``evaluate_direct`` over scenarios x 8 branches x 4 joint schemes x samples;
 * robot / camera servo: ``servo`` / ``servo_camera`` (never converging early) per step;
 * plan: ``plan_batch`` with the default ``PlanConfig``, and ``jit(plan)`` on one scenario.
@@ -33,6 +36,7 @@ Nothing here assumes the CPU: the same run measures a GPU (``jax[cuda]``) as it 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -49,16 +53,18 @@ from jaxvis.planning.status import Status
 UNITS = {
     "visibility": "configurations/s", "visibility_ur5e": "configurations/s", "visibility_chain": "configurations/s",
     "visibility_panda": "configurations/s",
-    "ik": "poses/s", "ik_ur5e": "poses/s", "ik_q": "poses/s", "evaluation": "samples/s",
+    "ik": "poses/s", "ik_ur5e": "poses/s", "ik_q": "poses/s", "ik_numeric_ur5e": "poses/s", "ik_panda": "poses/s",
+    "evaluation": "samples/s",
     "robot_servo": "scenario-steps/s", "camera_servo": "steps/s", "plan": "plans/s",
 }
-TARGETS = {"visibility": 50e6, "ik": 5e6, "ik_q": 5e6, "evaluation": 30e6, "robot_servo": 5e6, "plan": 1e3}
+TARGETS = {"visibility": 50e6, "ik": 5e6, "ik_q": 5e6, "ik_ur5e": 5e6, "ik_numeric_ur5e": 5e4, "evaluation": 30e6,
+           "robot_servo": 5e6, "plan": 1e3}
 #: batch per workload (configurations, poses, scenarios, scenarios, scenarios, scenarios), by mode and dtype
 SIZES = {
-    ("full", "float32"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, evaluation=1000, robot_servo=10**4, camera_servo=10**4, plan=4096),
-    ("full", "float64"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, evaluation=1000, robot_servo=2000, camera_servo=2000, plan=1024),
-    ("quick", "float32"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, evaluation=100, robot_servo=1000, camera_servo=1000, plan=256),
-    ("quick", "float64"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, evaluation=100, robot_servo=500, camera_servo=500, plan=0),
+    ("full", "float32"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, ik_numeric_ur5e=10**4, ik_panda=10**4, evaluation=1000, robot_servo=10**4, camera_servo=10**4, plan=4096),
+    ("full", "float64"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, ik_numeric_ur5e=10**4, ik_panda=10**4, evaluation=1000, robot_servo=2000, camera_servo=2000, plan=1024),
+    ("quick", "float32"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, ik_numeric_ur5e=2000, ik_panda=2000, evaluation=100, robot_servo=1000, camera_servo=1000, plan=256),
+    ("quick", "float64"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, ik_numeric_ur5e=2000, ik_panda=2000, evaluation=100, robot_servo=500, camera_servo=500, plan=0),
 }
 #: batch sizes of the scaling table; quick: 1 and the main size only (each new size compiles anew)
 SCALING = {"full": (1, 100, 10**4, 10**6), "quick": (1,)}
@@ -110,15 +116,20 @@ def build(name: str, n: int, dtype, mode: str, devices: int = 1):
     """``(fn, args, work)`` of workload ``name`` at batch ``n`` (sharded over ``devices``):
     ``fn(*args)`` does ``work`` units."""
     robot, cam = models(dtype)
-    if name in ("visibility_ur5e", "visibility_chain", "ik_ur5e"):
+    if name in ("visibility_ur5e", "visibility_chain", "ik_ur5e", "ik_numeric_ur5e"):
         robot = jv.robots.ur5e().astype(dtype)
         robot = robot.as_chain() if name == "visibility_chain" else robot
-    if name == "visibility_panda":
+        if name == "ik_numeric_ur5e":
+            robot = dataclasses.replace(robot, numeric_ik=jv.NumericIK())
+    if name in ("visibility_panda", "ik_panda"):
         robot = jv.robots.panda().astype(dtype)
     rng = np.random.default_rng(0)
     lo, hi = np.asarray(robot.qlim).T
-    if name in ("visibility", "visibility_ur5e", "visibility_chain", "visibility_panda", "ik", "ik_ur5e", "ik_q"):
-        q = _shard(jnp.asarray(rng.uniform(lo, hi, size=(n, robot.n)), dtype), devices)
+    if name in ("visibility", "visibility_ur5e", "visibility_chain", "visibility_panda", "ik", "ik_ur5e", "ik_q",
+                "ik_numeric_ur5e", "ik_panda"):
+        # numeric IK: poses of configurations within one turn (the seeds' span; UR limits are two)
+        span = (np.maximum(lo, -np.pi), np.minimum(hi, np.pi)) if name in ("ik_numeric_ur5e", "ik_panda") else (lo, hi)
+        q = _shard(jnp.asarray(rng.uniform(*span, size=(n, robot.n)), dtype), devices)
         if name.startswith("visibility"):
             T_ee_cam = jnp.eye(4, dtype=dtype).at[0, 3].set(0.05)
             T_base_obj = jnp.eye(4, dtype=dtype).at[:3, 3].set(jnp.asarray([0.4, 0.0, 0.1], dtype))
@@ -155,6 +166,8 @@ def run_jitted(name: str, n: int, dtype, mode: str, repeats: int, flops: bool = 
     compiled = m.pop("_compiled")
     row = {"workload": name, "dtype": jnp.dtype(dtype).name, "n": n, "devices": devices, "work": work,
            "unit": UNITS[name], **rates(work, m), **m}
+    if name == "ik_numeric_ur5e":
+        row["branch_recall"] = branch_recall(args[0], args[1])
     if flops:
         c = flop_count.count_flops(fn, *args)
         xf = flop_count.xla_flops(compiled)
@@ -163,6 +176,18 @@ def run_jitted(name: str, n: int, dtype, mode: str, repeats: int, flops: bool = 
         row["xla_flops_per_unit"] = None if xf is None else xf / work
         row["gflops"] = row["flops_per_unit"] * row["rate"] / 1e9
     return row
+
+
+def branch_recall(robot_numeric, Ts) -> float:
+    """The fraction of the closed form's valid branches of poses ``Ts`` that the numeric IK of
+    the same arm finds (a numeric branch within 1e-3 rad of it in every joint, mod 2 pi)."""
+    closed = dataclasses.replace(robot_numeric, numeric_ik=None)
+    solve = jax.jit(jax.vmap(lambda r, T: (jv.ik(r, T).q, jv.ik(r, T).valid), in_axes=(None, 0)))
+    Qc, Vc = (np.asarray(x, np.float64) for x in solve(closed, Ts))
+    Qn, Vn = (np.asarray(x, np.float64) for x in solve(robot_numeric, Ts))
+    d = np.abs(np.angle(np.exp(1j * (Qc[:, :, None, :] - Qn[:, None, :, :])))).max(-1)
+    found = ((d < 1e-3) & (Vn[:, None, :] > 0)).any(-1) & (Vc > 0)
+    return float(found.sum() / max(Vc.sum(), 1))
 
 
 def run_plan(n: int, dtype, repeats: int, single: bool = True, devices: int = 1) -> dict:

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxvis as jv
 from jaxvis.bench import flops as bench_flops
 from jaxvis.bench import peers as bench_peers
 from jaxvis.bench import report as bench_report
@@ -108,6 +109,16 @@ def test_a_real_workload_row_counts_its_work():
     assert (r["n"], r["work"], r["devices"], r["dtype"]) == (16, 16, 1, "float64")
     assert r["rate"] == pytest.approx(16 / r["median_s"]) and r["rate_min"] <= r["rate"] <= r["rate_max"]
     assert 400 < r["flops_per_unit"] < 1000  # FK + hand-eye + 8 projections + margin: hundreds, not thousands
+
+
+@pytest.mark.slow
+def test_the_numeric_ik_rows():
+    """The numeric IK forced on the UR5e reports how many closed-form branches it finds; the
+    Panda's row runs the numeric solver (no closed form)."""
+    r = workloads.run_jitted("ik_numeric_ur5e", 32, jnp.float32, "quick", 1)
+    assert r["unit"] == "poses/s" and r["rate"] > 0 and 0.95 <= r["branch_recall"] <= 1.0
+    fn, args, _ = workloads.build("ik_panda", 4, jnp.float32, "quick")
+    assert args[0].n == 7 and jv.ik_solver(args[0]) == "numeric"
 
 
 @pytest.mark.parametrize("name", ["visibility_ur5e", "visibility_chain", "visibility_panda", "ik_ur5e"])
