@@ -445,13 +445,15 @@ class NumericIK:
     plus radians of rotation (the float32 solve ends ~1e-6 from the pose). ``distinct_rad``: two
     solutions closer than this in every joint (mod 2 pi) are one. ``damping`` (m^2) and
     ``lm_factor``: the Levenberg-Marquardt damping ``lm_factor |e|^2 + damping`` (Sugihara's rule,
-    the squared residual plus a floor; a factor of 1 took twice the steps to converge from the
-    same starts, see ``benchmarks``' ik_numeric row).
+    the squared residual plus a floor; a factor of 1 took about twice the steps from the same
+    starts). The defaults find 99.16 % of the UR5e's closed-form branches (``jaxvis bench``'s
+    ik_numeric_ur5e row, 2 x 10^4 float32 poses); 16 steps found 98.5 %, 64 starts instead of
+    40 barely more (the misses are slow convergence near singular branches, not unseeded ones).
     """
 
     seeds: int = 40
     branches: int = 8
-    iters: int = 16
+    iters: int = 32
     tol: float = 1e-4
     distinct_rad: float = 1e-2
     damping: float = 1e-6
@@ -579,7 +581,11 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
         q, ep, er = _lm_solve(robot, target, tuple(q0[j] for j in range(n)), cfg)
         return jnp.stack(q), ep + er
 
-    Q, res = jax.vmap(one)(seeds)  # (S, n), (S,)
+    # One start at a time over the caller's whole batch: the ~150 values each step keeps
+    # (jaxvis._xla rule 3) are then buffers of the batch, not of batch x starts, and stay in
+    # cache. ik_numeric_ur5e at 2 * 10^4 / 10^5 poses: 6.1 -> 8.4 / 5.2 -> 7.0 k poses/s
+    # (at 2000 poses, 8.1 -> 6.2: small batches would rather vmap; studies' are large).
+    Q, res = jax.lax.map(one, seeds)  # (S, n), (S,)
     ok = (res < cfg.tol) & jnp.all(jnp.isfinite(Q), axis=-1)
     # Distinct: no earlier converged start within distinct_rad in every joint (mod 2 pi).
     near = jnp.all(jnp.abs(wrap_angle(Q[:, None, :] - Q[None, :, :])) < cfg.distinct_rad, axis=-1)
