@@ -27,6 +27,7 @@ from jaxvis.kinematics.ik import (
     ik,
     ik_family,
     ik_solver,
+    prefer_closed_form,
 )
 from jaxvis.kinematics.robot import Robot, fk, jacobian
 from jaxvis.motion.paths import interpolate
@@ -101,6 +102,7 @@ __all__ = [
     "paper",
     "plan",
     "plan_batch",
+    "prefer_closed_form",
     "planning",
     "project",
     "refine_batch",

@@ -14,8 +14,9 @@ from jaxvis.kinematics.ik import (
                                   check_supported,
                                   ik_family,
                                   ik_solver,
+                                  prefer_closed_form,
 )
 from jaxvis.kinematics.robot import Robot, fk, jacobian, within_limits
 
 __all__ = ["IKSolution", "NumericIK", "NumericIKSolution", "Robot", "branch_labels", "check_closed_form", "check_spherical_wrist", "check_supported", "fk", "ik",
-           "ik_family", "ik_solver", "jacobian", "robot", "robots", "se3", "urdf", "within_limits"]
+           "ik_family", "ik_solver", "jacobian", "prefer_closed_form", "robot", "robots", "se3", "urdf", "within_limits"]

@@ -605,6 +605,28 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
                              tuple(found[b] for b in range(B)), tuple(inl[b] for b in range(B)))
 
 
+def prefer_closed_form(robot: Robot) -> Robot:
+    """``robot`` as a standard DH table that a closed form solves, if one does (host call):
+    a URDF chain of a spherical-wrist or Universal Robots arm (``Robot.as_dh``, trying the free
+    signs of the common normals of intersecting axes), checked for the closed form's lengths too;
+    otherwise ``robot`` unchanged (the numeric IK). The FK is the same either way (to the snap
+    of ``as_dh``). A robot with ``numeric_ik`` set is left as it is."""
+    if robot.numeric_ik is not None or (robot.convention == "standard" and ik_solver(robot) != "numeric"):
+        return robot
+    if robot.n != 6 or ik_family(robot) not in ("spherical_wrist", "three_parallel"):
+        return robot
+    free = [i for i in range(robot.n)]
+    for mask in range(2 ** len(free)):
+        dh = robot.as_dh(flip=tuple(free[k] for k in range(len(free)) if mask >> k & 1))
+        if ik_solver(dh) != "numeric":
+            try:
+                check_closed_form(dh)
+            except ValueError:
+                continue
+            return dh
+    return robot
+
+
 def _numeric_cfg(robot: Robot) -> NumericIK:
     return robot.numeric_ik or NumericIK()
 

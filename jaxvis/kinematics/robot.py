@@ -242,6 +242,87 @@ class Robot:
                                  name=self.name, dtype=self.dtype)
         return dataclasses.replace(chain, numeric_ik=self.numeric_ik)
 
+    def as_dh(self, snap_rad: float = 1e-6, snap_m: float = 1e-7, flip: tuple = ()) -> Robot:
+        """This arm as a standard DH table (host call): the same FK at every ``q``, with the
+        leftover fixed transforms in ``T_base`` and ``T_tool``. Every serial revolute chain has
+        one, so a URDF arm gets the closed-form IK its structure allows (a UR arm's URDF: the
+        three-parallel-axes solve; ``jaxvis.ik_solver`` says which). Frames follow the common
+        normals of successive axes at ``q = 0`` (parallel axes: ``d = 0``, the normal through
+        the previous origin; intersecting ones: ``a = 0``, ``x = z_prev x z``); the last frame
+        is the previous one moved along its z to the flange's foot. URDF files print angles to a
+        few digits (``rpy="1.5708"``), so ``alpha`` within ``snap_rad`` of a multiple of 90 deg
+        and lengths below ``snap_m`` are snapped: the FK then differs from the file's by that much.
+        ``flip``: the frames (0-based joint indices) whose common normal of intersecting axes is
+        taken the other way, ``x = z x z_prev``: the same arm with the opposite ``alpha`` there
+        (``kinematics.ik.prefer_closed_form`` tries them to meet a closed form's signs).
+        """
+        chain = self.as_chain()
+        n = chain.n
+        off = np.asarray(chain.offset, float)
+        T = np.asarray(chain.T_base, float)
+        z, o = [], []
+        for i in range(n):  # world axes and points at q = 0 (joint angles = offsets)
+            F = np.eye(4)
+            F[:3, :3] = np.asarray(chain.R_joint[i], float).reshape(3, 3)
+            F[:3, 3] = np.asarray(chain.p_joint[i], float)
+            T = T @ F
+            k = np.asarray(chain.axis[i], float)
+            z.append(T[:3, :3] @ k)
+            o.append(T[:3, 3].copy())
+            T = T @ _np_rot(k, off[i])
+        T_flange = T @ np.asarray(chain.T_tool, float)
+
+        def normal(O_prev, z_prev, x_prev, oi, zi, flipped=False):  # (x_i, a_i, d_i, O_i) from frame i-1
+            c = np.cross(z_prev, zi)
+            r = oi - O_prev
+            if np.linalg.norm(c) > 1e-9:
+                x = c / np.linalg.norm(c)
+                if flipped and abs(r @ x) < snap_m:  # intersecting axes: the normal's sign is free
+                    x = -x
+                a = float(r @ x)
+                ts = np.linalg.lstsq(np.stack([z_prev, -zi], 1), r - a * x, rcond=None)[0]
+                d = float(ts[0])
+            else:
+                perp = r - (r @ z_prev) * z_prev
+                a = float(np.linalg.norm(perp))
+                x = perp / a if a > 1e-12 else x_prev
+                d = 0.0
+            return x, a, d, O_prev + d * z_prev + a * x
+
+        def perpendicular(v):
+            w = np.cross(v, [1.0, 0, 0] if abs(v[0]) < 0.9 else [0, 1.0, 0])
+            return w / np.linalg.norm(w)
+
+        O, zp = o[0], z[0]
+        x0 = normal(O, zp, perpendicular(zp), o[1], z[1], 0 in flip)[0] if n > 1 else perpendicular(zp)
+        T_base = np.eye(4)
+        T_base[:3, :3] = np.stack([x0, np.cross(zp, x0), zp], 1)
+        T_base[:3, 3] = O
+        xp = x0
+        d, a, alpha, offset = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+        for i in range(n):
+            if i + 1 < n:
+                x, a[i], d[i], O_next = normal(O, zp, xp, o[i + 1], z[i + 1], i in flip)
+                z_next = z[i + 1]
+            else:  # the flange's frame: along z to the foot of the flange origin
+                d[i] = float((T_flange[:3, 3] - O) @ zp)
+                x, O_next, z_next = xp, O + d[i] * zp, zp
+            offset[i] = math.atan2(float(np.cross(xp, x) @ zp), float(xp @ x))
+            alpha[i] = math.atan2(float(np.cross(zp, z_next) @ x), float(zp @ z_next))
+            quarter = round(alpha[i] / (np.pi / 2))
+            if abs(alpha[i] - quarter * np.pi / 2) < snap_rad:
+                alpha[i] = quarter * np.pi / 2
+            O, zp, xp = O_next, z_next, x
+        d[np.abs(d) < snap_m] = 0.0
+        a[np.abs(a) < snap_m] = 0.0
+        F_n = np.eye(4)
+        F_n[:3, :3] = np.stack([xp, np.cross(zp, xp), zp], 1)
+        F_n[:3, 3] = O
+        dh = Robot.from_dh(d, a, alpha, offset=offset, qlim=np.asarray(chain.qlim),
+                           qd_max=np.asarray(chain.qd_max), qdd_max=np.asarray(chain.qdd_max), T_base=T_base,
+                           T_tool=np.linalg.inv(F_n) @ T_flange, name=self.name, dtype=self.dtype)
+        return dataclasses.replace(dh, numeric_ik=self.numeric_ik)
+
     def astype(self, dtype) -> Robot:
         """The same robot with every traced leaf cast to ``dtype``."""
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), self)
@@ -250,6 +331,14 @@ class Robot:
 def _caster(dtype):
     dt = jnp.asarray(0.0).dtype if dtype is None else dtype
     return partial(jnp.asarray, dtype=dt)
+
+
+def _np_rot(k, angle: float) -> np.ndarray:
+    """4x4 rotation about the unit axis ``k`` (Rodrigues, float64)."""
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0.0]])
+    T = np.eye(4)
+    T[:3, :3] = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+    return T
 
 
 def _common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr) -> dict:

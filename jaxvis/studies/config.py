@@ -314,6 +314,7 @@ def build(resolved: dict) -> Models:
 def _build_robot(spec: dict, dtype):
     """The catalogue arm ``spec["model"]``, or the URDF arm, checked against the file's hash."""
     from jaxvis.kinematics import robots
+    from jaxvis.kinematics.ik import prefer_closed_form
     from jaxvis.kinematics.robot import Robot
 
     if "urdf" not in spec:
@@ -326,8 +327,9 @@ def _build_robot(spec: dict, dtype):
     if hashlib.sha256(data).hexdigest() != spec["urdf_sha256"]:
         raise ConfigError(f"config: robot.urdf: {spec['urdf']} changed since the study was configured "
                           "(its SHA-256 differs): a different arm; start a new study for it")
-    return Robot.from_urdf(data.decode("utf-8", errors="replace"), spec.get("base_link"), spec.get("tip_link"),
-                           dtype=dtype)
+    # a URDF of a spherical-wrist or Universal Robots arm is solved in closed form (as DH)
+    return prefer_closed_form(Robot.from_urdf(data.decode("utf-8", errors="replace"), spec.get("base_link"),
+                                              spec.get("tip_link"), dtype=dtype))
 
 
 def camera(resolved: dict, focal_mm: float | None = None, fov_scale: float | None = None):

@@ -304,3 +304,40 @@ def test_chain_robot_is_a_pytree_that_jits_once(rng):
     assert f._cache_size() == 1  # p_joint is traced: other lengths reuse the executable
     f(jax.tree_util.tree_unflatten(tree, [x * 1.01 for x in leaves]), q)
     assert f._cache_size() == 1
+
+
+@pytest.mark.parametrize("source", ["ur5e", "ur10e", "crs_a465", "panda", "random", "random7"])
+def test_as_dh_is_the_same_arm(source, rng):
+    """Any chain as a standard DH table: the same FK (to rounding) at random configurations,
+    including generic chains whose axes neither meet nor are parallel."""
+    if source.startswith("random"):
+        robot = _random_chain(rng, 7 if source == "random7" else 6)
+    else:
+        robot = jv.Robot.from_urdf(DATA / f"{source}.urdf")
+    dh = robot.as_dh()
+    assert dh.convention == "standard" and dh.n == robot.n
+    for q in [random_q(rng, robot) for _ in range(20)]:
+        np.testing.assert_allclose(np_fk(dh, q), np_fk(robot, q), atol=1e-12)
+
+
+def test_urdf_arms_get_their_closed_form(rng):
+    """A URDF of a UR arm or a spherical wrist is solved in closed form once converted
+    (``prefer_closed_form``, which also picks the common normals' signs a closed form needs);
+    the Panda's stays a chain with the numeric IK."""
+    for name, solver in (("ur5e", "three_parallel"), ("ur10e", "three_parallel"), ("crs_a465", "spherical_wrist")):
+        chain = jv.Robot.from_urdf(DATA / f"{name}.urdf")
+        assert jv.ik_solver(chain) == "numeric"
+        dh = jv.prefer_closed_form(chain)
+        assert jv.ik_solver(dh) == solver
+        for q in [random_q(rng, chain) for _ in range(5)]:
+            T = np_fk(chain, q)
+            sol = jv.ik(dh, T)
+            Q = np.asarray(sol.q)
+            d = np.abs(np.angle(np.exp(1j * (Q - q)))).max(-1)
+            assert d.min() < 1e-9  # the drawn configuration is among the branches
+            for b in np.nonzero(np.asarray(sol.reachable))[0]:
+                assert np.abs(np_fk(chain, Q[b]) - T).max() < 1e-9
+    panda = jv.Robot.from_urdf(DATA / "panda.urdf")
+    assert jv.prefer_closed_form(panda) is panda
+    ur = jv.robots.ur5e()
+    assert jv.prefer_closed_form(ur) is ur
