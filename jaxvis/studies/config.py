@@ -200,7 +200,7 @@ def _urdf_robot(body: dict, base_dir) -> dict:
     from jaxvis.kinematics import urdf
 
     for key in body:
-        if key not in URDF_KEYS:
+        if key not in URDF_KEYS + ("urdf_sha256",):  # the hash: a resolved configuration again
             hint = " (give robot.model or robot.urdf, not both)" if key == "model" else ""
             raise ConfigError(f"config: unknown key 'robot.{key}' beside robot.urdf{hint}; known: {list(URDF_KEYS)}")
     for key in URDF_KEYS:
@@ -219,6 +219,9 @@ def _urdf_robot(body: dict, base_dir) -> dict:
     except ValueError as e:
         raise ConfigError(f"config: robot.urdf ({path}): {e}") from None
     out = {"urdf": path, "urdf_sha256": hashlib.sha256(data).hexdigest()}
+    if body.get("urdf_sha256", out["urdf_sha256"]) != out["urdf_sha256"]:
+        raise ConfigError(f"config: robot.urdf: {path} changed since the study was configured "
+                          "(its SHA-256 differs): a different arm; start a new study for it")
     out.update({k: body[k] for k in ("base_link", "tip_link") if k in body})
     return out
 

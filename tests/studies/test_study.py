@@ -116,6 +116,7 @@ def test_config_takes_a_urdf_arm(tmp_path):
     r = studyconfig.load(toml)
     assert r["robot"]["urdf"] == str(tmp_path / "arms" / "mine.urdf") and r["robot"]["tip_link"] == "flange"
     assert len(r["robot"]["urdf_sha256"]) == 64 and "model" not in r["robot"]
+    assert studyconfig.digest(studyconfig.resolve(json.loads(json.dumps(r)))) == studyconfig.digest(r)  # idempotent
     robot = studyconfig.build(r).robot
     assert robot.n == 7 and robot.convention == "chain" and jv.ik_solver(robot) == "numeric"
     np.testing.assert_allclose(np.asarray(jv.fk(robot, np.zeros(7)), float),
@@ -133,6 +134,8 @@ def test_config_takes_a_urdf_arm(tmp_path):
     (tmp_path / "arms" / "mine.urdf").write_text(src.replace('velocity="2.175"', 'velocity="2.0"', 1))
     with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
         studyconfig.build(r)
+    with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
+        studyconfig.resolve(r)
 
 
 def test_cli_config_error_exits_2_without_traceback(tmp_path, capsys):
