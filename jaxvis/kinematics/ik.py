@@ -615,9 +615,8 @@ def prefer_closed_form(robot: Robot) -> Robot:
         return robot
     if robot.n != 6 or ik_family(robot) not in ("spherical_wrist", "three_parallel"):
         return robot
-    free = [i for i in range(robot.n)]
-    for mask in range(2 ** len(free)):
-        dh = robot.as_dh(flip=tuple(free[k] for k in range(len(free)) if mask >> k & 1))
+    for mask in range(2 ** robot.n):  # each joint's normal sign (only intersecting axes' matter)
+        dh = robot.as_dh(flip=tuple(i for i in range(robot.n) if mask >> i & 1))
         if ik_solver(dh) != "numeric":
             try:
                 check_closed_form(dh)
