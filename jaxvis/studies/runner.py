@@ -258,10 +258,10 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
     mine = [k for k in range(n_chunks) if k % P == p]
     _remove_stale(out, set(mine))
     # Validate every variant once before any long computation (host edge, names the field).
-    first = scenarios.sample(models.robot, models.camera, 1, seed, 0, **models.scenario_options)
+    shape = scenarios.template(models.robot, **models.scenario_options)
     for j in values:
         cam_j, cfg_j = _variant(models, resolved, sweep, j)
-        validate(models.robot, cam_j, first.scenario, cfg_j)
+        validate(models.robot, cam_j, shape, cfg_j)
     done = set(completed(out))
     rows_of = {k: min(n, (k + 1) * chunk) - k * chunk for k in mine}
     todo_rows = sum(rows_of[k] for k in mine) * len(values)

@@ -319,6 +319,19 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
     return Sample(sc, ok, params)
 
 
+def template(robot: Robot, **options) -> Scenario:
+    """One scenario of the shape and dtype ``sample`` draws, without drawing (host numpy): the
+    joints at the middle of their limits, identity poses, the target's vertices. Enough for
+    ``planning.validate`` to check a camera and a ``PlanConfig`` before any task is generated
+    (a generation block costs seconds on an arm served by the numeric IK)."""
+    o = check_options(options)
+    dt = robot.dtype
+    eye = np.eye(4, dtype=dt)
+    points = np.asarray(box_vertices(np.zeros(3), o["target_size_m"]), dt)
+    return Scenario(q_initial=np.asarray(robot.qlim, dt).mean(axis=1), T_cam_obj_initial=eye, T_cam_obj_goal=eye.copy(),
+                    T_ee_cam=eye.copy(), points_obj=points)
+
+
 def random(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, devices=None,
            **options) -> Scenario:
     """``n`` random tasks (a ``Scenario`` with a leading axis ``n``), deterministic from ``seed``.
