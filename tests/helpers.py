@@ -277,3 +277,21 @@ def dh_to_urdf(robot: jv.Robot) -> str:
     joints.append(_urdf_joint("flange_joint", links[n], "flange", tail, kind="fixed"))
     body = "\n".join([f'  <link name="{ln}"/>' for ln in links] + joints)
     return f'<?xml version="1.0"?>\n<robot name="{robot.name}">\n{body}\n</robot>\n'
+
+
+# --------------------------------------------------------------------------- studies
+
+#: A small study configuration: short shapes keep compilation short. (tests/planning/test_planner.py's
+#: ``CFG`` is the same plan configuration.)
+STUDY_SMALL = {"dtype": "float64", "plan": {"samples": 64, "max_frames": 0, "servo": {"steps": 300}}}
+
+
+def assert_same_rows(a, b) -> None:
+    """Two study tables hold the same rows: the same columns, floats bitwise (not approximately)."""
+    assert a.column_names == b.column_names
+    for name in a.column_names:
+        x, y = a[name].to_numpy(zero_copy_only=False), b[name].to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), name
+        else:
+            assert (x == y).all(), name

@@ -181,6 +181,7 @@ def test_materialize_is_exact_whatever_its_first_element():
         assert np.signbit(out[1, 2])
 
 
+@pytest.mark.slow
 def test_materialize_keeps_a_min_reduction_bitwise():
     robot, cam = R32, CAM32
     sc = jv.scenarios.random(robot, cam, 1, seed=5)

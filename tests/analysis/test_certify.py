@@ -86,7 +86,7 @@ def test_lever_bounds_bound_the_axis_distances(segments):
 def test_certify_batch_marks_each_used_segment(segments):
     robot, cam, scs, q1, ok = segments
     # tests/test_planner.py's CFG and studies' block of 256: the planner programs are shared,
-    # and tests/test_study.py's certified study uses these certification programs
+    # and tests/studies/test_runner.py's certified study uses these certification programs
     cfg = jv.PlanConfig(border_px=10.0, schemes=("linear",), samples=64, max_frames=0,
                     servo=jv.ServoConfig(steps=300))
     sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[:256], scs)

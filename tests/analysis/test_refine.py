@@ -16,7 +16,7 @@ from jaxvis.planning.status import failing_waypoints
 
 pytestmark = pytest.mark.slow  # end to end: the full suite's, not the quick tier's
 
-# The planner settings of tests/test_planner.py and tests/test_study.py: the same programs.
+# The planner settings of tests/planning/test_planner.py and tests/studies/test_runner.py: the same programs.
 CFG = jv.PlanConfig(border_px=10.0, schemes=("linear",), samples=64, max_frames=0,
                     servo=jv.ServoConfig(steps=300))
 RCFG = RefineConfig(rescue=True)

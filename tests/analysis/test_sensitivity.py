@@ -76,6 +76,7 @@ def _random_theta(rng, n, scale):
             "dh_a": rng.normal(size=n) * 1e-3 * scale, "dh_d": rng.normal(size=n) * 1e-3 * scale}
 
 
+@pytest.mark.slow
 def test_executed_joints_and_margin_match_a_numpy_model(case):
     robot, cam, sc, plan = case
     q_path = se.executed_joints(robot, plan, CFG)

@@ -121,6 +121,7 @@ def test_the_numeric_ik_rows():
     assert args[0].n == 7 and jv.ik_solver(args[0]) == "numeric"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["visibility_ur5e", "visibility_chain", "visibility_panda", "ik_ur5e"])
 def test_the_other_arms_rows(name):
     """The UR5e (DH and as a general chain), the Panda and the UR closed form run as workloads;

@@ -49,6 +49,7 @@ def _fd_jacobian(robot, q, h=1e-6):
     return np.stack(cols, axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CATALOGUE))
 def test_catalogue_fk_and_jacobian_against_numpy(name, rng):
     robot = CATALOGUE[name]()
@@ -117,6 +118,7 @@ def test_modified_dh_matches_its_standard_form(rng):
         jv.Robot.from_dh(d, a, al, convention="craig")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5e", "ur10e", "panda", "crs_a465"])
 def test_urdf_files_give_the_dh_arms_fk(name, rng):
     dh = CATALOGUE[name]()
@@ -293,6 +295,7 @@ def test_from_toolbox(rng):
                 np.testing.assert_allclose(np.asarray(jv.fk(r, q)), np.asarray(jv.fk(ours, q)), atol=1e-10)
 
 
+@pytest.mark.slow
 def test_chain_robot_is_a_pytree_that_jits_once(rng):
     robot = _random_chain(rng)
     leaves, tree = jax.tree_util.tree_flatten(robot)

@@ -127,6 +127,7 @@ def test_ik_wrist_flip_relation(name, rng):
 # --------------------------------------------------------------------------- float32
 
 
+@pytest.mark.slow
 @given(name=robot_names, u=unit6)
 def test_ik_round_trip_float32(name, u):
     robot = ROBOTS[name]
@@ -341,6 +342,7 @@ def test_branch_labels_format(name):
         assert labels[b ^ 1].split("/")[1] == el
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(LABEL_ROBOTS))
 def test_branch_labels_are_geometrically_right(name, rng):
     """Elbow (frame-2 origin) above/below the frame-1-origin -> wrist-centre line, world z."""
@@ -405,6 +407,7 @@ def test_check_spherical_wrist():
         ik_mod.check_spherical_wrist(jv.robots.crs_a465(d=[0.3302, 0, 0, 0.3302, 0.02, 0.0762]))
 
 
+@pytest.mark.slow
 def test_nonzero_alpha6_is_not_taken_for_a_spherical_wrist():
     """The wrist solve reads R36's third column as z5, which holds only for alpha6 = 0: an arm
     with alpha6 = 90 deg goes to the numeric solver and its solutions reach the pose."""
@@ -447,6 +450,7 @@ def test_ik_stretched_elbow_reachable(crs, dtype):
 # --------------------------------------------------------------------------- batching
 
 
+@pytest.mark.slow
 def test_ik_vmap_equals_loop(crs, rng):
     Ts = np.stack([np_fk(crs, random_q(rng, crs)) for _ in range(3)])
     Ts[2, :3, 3] = [2.0, 0.0, 0.0]  # one unreachable pose in the batch
@@ -505,6 +509,7 @@ def test_a_non_spherical_wrist_is_refused_at_every_host_edge():
     jax.jit(jv.ik)(good, T)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_the_obvious_batched_call_returns_every_branch_batch_first(dtype):
     """``vmap(lambda T: ik(robot, T).q)`` (built batch-last and transposed once: jaxvis._xla
@@ -527,6 +532,7 @@ def test_the_obvious_batched_call_returns_every_branch_batch_first(dtype):
     np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_robot_closed_over_gives_the_same_solution_as_one_passed_in():
     robot = ROBOTS["crs_a465"]
     Ts = jax.vmap(jv.fk, in_axes=(None, 0))(robot, jnp.asarray(np.random.default_rng(8).uniform(-1, 1, (64, 6))))
@@ -543,6 +549,7 @@ UR = {"ur3e": jv.robots.ur3e(), "ur5e": jv.robots.ur5e(), "ur10e": jv.robots.ur1
 _ik_many = jax.jit(jax.vmap(jv.ik, in_axes=(None, 0)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(UR))
 def test_ur_round_trip_and_completeness(name, rng):
     """Every configuration drawn in the limits is among its pose's 8 branches, and every

@@ -69,6 +69,7 @@ def test_numeric_finds_the_closed_form_branches(name, rng):
 
 @pytest.mark.parametrize("source", ["panda", pytest.param("panda.urdf", marks=pytest.mark.slow),
                                     pytest.param("ur5e.urdf", marks=pytest.mark.slow)])
+@pytest.mark.slow
 def test_round_trips_on_arms_without_a_closed_form(source, rng):
     """Panda (modified DH, 7 joints) and URDF chains: nearly every pose drawn in the limits gets
     solutions, every solution reaches its pose, lies in the limits, and the branches are distinct.
@@ -95,6 +96,7 @@ def test_round_trips_on_arms_without_a_closed_form(source, rng):
             assert sep.min() >= cfg.distinct_rad
 
 
+@pytest.mark.slow
 def test_q_ref_is_the_first_branch_when_it_solves(rng):
     """Seed 0 is ``q_ref``: the first branch is the configuration the pose came from (what a
     tracking caller wants). A 3-joint arm reaches only poses of its own, found from q_ref."""
@@ -118,6 +120,7 @@ def test_float32_solutions(rng):
     assert err[V].max() < 1e-4 and np.median(err[V]) < 2e-6
 
 
+@pytest.mark.slow
 def test_settings_shape_the_solution_and_bad_settings_are_named():
     robot = jv.Robot.from_dh(d=[0.3, 0.0, 0.0], a=[0.0, 0.4, 0.3], alpha=[np.pi / 2, 0.0, 0.0])
     robot = dataclasses.replace(robot, numeric_ik=jv.NumericIK(branches=12, seeds=30))

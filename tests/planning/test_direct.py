@@ -59,6 +59,7 @@ def _branch_of(q_goal, q):
     return b
 
 
+@pytest.mark.slow
 def test_exit_time_of_a_rotation_about_the_optical_axis_is_found_at_the_right_frame(crs):
     cam, sc, q0, q1 = _rotation_scenario(crs)
     border, fps, samples = 10.0, 30.0, 256
@@ -86,6 +87,7 @@ def test_exit_time_of_a_rotation_about_the_optical_axis_is_found_at_the_right_fr
     assert not bool(np.asarray(res.visible)[0, b])
 
 
+@pytest.mark.slow
 def test_a_small_move_is_visible_and_the_least_travel_visible_branch_is_chosen(crs):
     cam = _cam()
     q0 = np.array([0.3, -0.2, 0.4, 0.5, 0.8, 0.1])
@@ -153,6 +155,7 @@ def test_all_schemes_evaluate_and_vmap_equals_a_loop(crs):
     assert d[3] == pytest.approx(0.6 / qd6)  # sequential: one joint moves
 
 
+@pytest.mark.slow
 def test_no_recompile_when_numbers_change(crs):
     cam, sc, q0, q1 = _rotation_scenario(crs)
     cfg = jv.PlanConfig(schemes=("linear", "lspb"), samples=16, max_frames=16)

@@ -70,21 +70,22 @@ def test_failure_statuses(jplan):
     far = dataclasses.replace(sc, T_cam_obj_goal=np.asarray(sc.T_cam_obj_goal).copy())
     far.T_cam_obj_goal[2, 3] += 2.0
     assert Status(int(jplan(robot, cam, far, CFG).status)) == Status.NO_IK
-    # The paper's method alone (no completion stages): a servo that is stopped early has not
-    # converged; with no splitting allowed the waypoint search is exhausted at once.
-    paper = dataclasses.replace(CFG, roadmap=jv.RoadmapConfig(branch_waypoints=False, roadmap=False))
-    short = dataclasses.replace(paper, servo=jv.ServoConfig(steps=5))
-    p = jax.jit(plan)(robot, cam, sc, short)
+    # The paper's method alone (no completion stages), with no splitting allowed: a servo too
+    # slow to converge in its steps has failed; one that converges leaves a waypoint search
+    # exhausted at once. (The gain is traced: these share one program.)
+    flat = dataclasses.replace(CFG, max_depth=0, roadmap=jv.RoadmapConfig(branch_waypoints=False, roadmap=False))
+    slow = jv.ServoConfig(steps=CFG.servo.steps, gain=0.01)
+    p = jplan(robot, cam, sc, dataclasses.replace(flat, servo=slow))
     assert Status(int(p.status)) == Status.SERVO_FAILED and int(p.method) == jv.Method.NONE
-    flat = dataclasses.replace(paper, max_depth=0)
-    assert Status(int(jax.jit(plan)(robot, cam, sc, flat).status)) == Status.WAYPOINTS_EXHAUSTED
+    assert not bool(p.servo_converged) and int(p.servo_steps) == CFG.servo.steps
+    assert Status(int(jplan(robot, cam, sc, flat).status)) == Status.WAYPOINTS_EXHAUSTED
     # With them, the paper's verdict stays readable, and a later stage plans despite the servo
     # (with max_depth 0, no room for a waypoint, nothing can: NO_PATH_FOUND).
-    p = jax.jit(plan)(robot, cam, sc, dataclasses.replace(short, roadmap=CFG.roadmap))
+    p = jplan(robot, cam, sc, dataclasses.replace(CFG, servo=slow))
     assert Status(int(p.paper_status)) == Status.SERVO_FAILED
     assert Status(int(p.status)) == Status.WAYPOINTS
     assert int(p.method) in (jv.Method.BRANCH_WAYPOINTS, jv.Method.ROADMAP)
-    p = jax.jit(plan)(robot, cam, sc, dataclasses.replace(flat, roadmap=CFG.roadmap))
+    p = jplan(robot, cam, sc, dataclasses.replace(flat, roadmap=CFG.roadmap))
     assert Status(int(p.paper_status)) == Status.WAYPOINTS_EXHAUSTED
     assert Status(int(p.status)) == Status.NO_PATH_FOUND and int(p.method) == jv.Method.NONE
     # Non-finite input, inside batched code, is a status, not an exception.
@@ -94,7 +95,7 @@ def test_failure_statuses(jplan):
 
 @pytest.mark.slow
 def test_plan_batch_equals_a_loop_of_plan_and_validates(jplan):
-    # direct and servo-stage cases in one batch (queueing across blocks: tests/test_study.py)
+    # direct and servo-stage cases in one batch (queueing across blocks: tests/studies/test_runner.py)
     cases = [WAYPOINT_CASE, DIRECT_CASE, ([-0.131, -0.297, 0.289], -0.394), ([0.0, 0.0, 0.3], 0.2), WAYPOINT_CASE]
     setups = [overhead_task(*c) for c in cases]
     robot, cam = setups[0][0], setups[0][1]
@@ -110,7 +111,7 @@ def test_plan_batch_equals_a_loop_of_plan_and_validates(jplan):
         np.testing.assert_allclose(plans.min_margin[i], float(one.min_margin), atol=1e-6)
     assert {int(s) for s in plans.status} >= {Status.DIRECT, Status.WAYPOINTS}
     # Bitwise the same in another order and grouping (every call has one shape; devices and
-    # processes: tests/test_study.py).
+    # processes: tests/studies/test_runner.py).
     back = plan_batch(robot, cam, jax.tree_util.tree_map(lambda x: x[::-1], batch), CFG, chunk=256)
     for f in Plan._fields:
         a, b = getattr(plans, f), getattr(back, f)[::-1]

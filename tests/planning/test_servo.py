@@ -131,6 +131,7 @@ def _straightness(uv):
     return worst
 
 
+@pytest.mark.slow
 def test_servo_camera_converges_to_the_goal_pose_on_near_straight_image_paths():
     rot = np.deg2rad(20.0) * np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
     sc = _camera_scenario(rot, [0.04, -0.03, 0.05])
@@ -162,6 +163,7 @@ def test_error_decreases_exponentially_at_rate_one_minus_gain_dt():
         np.testing.assert_allclose(ratio[:60], expected[:60], rtol=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("depth", S.DEPTH_MODES)
 def test_every_depth_mode_converges_for_a_small_move(depth):
     sc = _camera_scenario(np.deg2rad(8.0) * np.array([1.0, 0.0, 0.0]), [0.01, 0.02, -0.02])
@@ -169,6 +171,7 @@ def test_every_depth_mode_converges_for_a_small_move(depth):
     assert bool(r.converged) and not bool(r.local_minimum)
 
 
+@pytest.mark.slow
 def test_local_minimum_for_a_half_turn_about_the_optical_axis():
     # Classic IBVS failure (Chaumette 1998): with the current depths the least-squares twist
     # is a pure retreat along the optical axis; the points shrink to the image centre.
@@ -236,6 +239,7 @@ def test_robot_servo_reaches_the_goal_flange_pose(crs):
     assert dev < 0.05 and abs(dev - dev_cam) < 0.01
 
 
+@pytest.mark.slow
 def test_sigma_min_estimate_along_a_path_matches_svd(crs):
     # Start at the wrist singularity and move away: damping switches on then off.
     sc = _robot_scenario(crs, Q_WRIST, [0.02, -0.02, 0.03, 0.2, 0.3, -0.2])
@@ -333,6 +337,7 @@ def test_config_validation():
         S.ServoConfig(steps=0)
 
 
+@pytest.mark.slow
 def test_redundant_arm_avoids_its_limits_in_the_null_space():
     """Panda (7 joints): the joint-limit task adds ``dt (I - J^+ J) z`` to each step, with ``z``
     the descent direction of the squared normalized distance to the limits' middle (checked

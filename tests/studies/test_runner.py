@@ -1,11 +1,11 @@
-"""Studies on disk: configuration errors, identical rows across chunkings / devices / processes,
-resume after kill -9, refusals, a full disk, sweeps without recompiling, reports."""
+"""Studies on disk (``studies.runner``): identical rows across chunkings / devices / processes,
+resume after kill -9, refusals, a full disk, sweeps without recompiling, reports, refinement and
+certification columns, ``jaxvis plan`` on a study's task."""
 
 from __future__ import annotations
 
 import json
 import os
-import pathlib
 import signal
 import socket
 import subprocess
@@ -15,20 +15,19 @@ import time
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from helpers import STUDY_SMALL
+from helpers import assert_same_rows as _assert_same_rows
 
-import jaxvis as jv
 from jaxvis import RefineConfig
 from jaxvis import studies as study
 from jaxvis.cli.main import main
 from jaxvis.studies import StudyError, report
-from jaxvis.studies import config as studyconfig
 
 pytestmark = pytest.mark.slow  # end to end: the full suite's, not the quick tier's
 
-# Small shapes keep compilation short. The session's compilation cache (conftest) lets this
-# module's subprocesses reuse the programs compiled here. (tests/planning/test_planner.py's CFG
-# differs: one scheme and a 10 px border, so its programs are not these.)
-SMALL = {"dtype": "float64", "plan": {"samples": 64, "max_frames": 0, "servo": {"steps": 300}}}
+# The session's compilation cache (conftest) lets this module's subprocesses reuse the programs
+# compiled here.
+SMALL = STUDY_SMALL
 SMALL_TOML = 'dtype = "float64"\n[plan]\nsamples = 64\nmax_frames = 0\n[plan.servo]\nsteps = 300\n'
 
 N, SEED = 1000, 5
@@ -59,96 +58,6 @@ def jax_cache():
 
 def _cli(*args):
     return [sys.executable, "-m", "jaxvis.cli", *map(str, args)]
-
-
-def _assert_same_rows(a, b):
-    assert a.column_names == b.column_names
-    for name in a.column_names:
-        x, y = a[name].to_numpy(zero_copy_only=False), b[name].to_numpy(zero_copy_only=False)
-        if x.dtype.kind == "f":
-            assert np.array_equal(x, y, equal_nan=True), name  # bitwise, not approximately
-        else:
-            assert (x == y).all(), name
-
-
-# --------------------------------------------------------------------------- configuration
-
-
-def test_config_defaults_and_named_errors(tmp_path):
-    r = studyconfig.resolve({"plan": {"border_px": 5}, "scenarios": {"distance_m": [0.3, 0.4]}})
-    assert r["plan"]["border_px"] == 5.0 and r["scenarios"]["distance_m"] == [0.3, 0.4]
-    assert r["camera"] == {"model": "xc_hr70", "focal_mm": 3.0, "fov_scale": 1.0}
-    assert studyconfig.digest(r) == studyconfig.digest(studyconfig.resolve(json.loads(json.dumps(r))))
-    with pytest.raises(studyconfig.ConfigError, match=r"unknown key 'plan\.boder_px'"):
-        studyconfig.resolve({"plan": {"boder_px": 5}})
-    with pytest.raises(studyconfig.ConfigError, match=r"unknown key 'planner'"):
-        studyconfig.resolve({"planner": {}})
-    with pytest.raises(studyconfig.ConfigError, match=r"plan\.border_px must be a number, got 'ten'"):
-        studyconfig.resolve({"plan": {"border_px": "ten"}})
-    with pytest.raises(studyconfig.ConfigError, match=r"plan\.servo\.steps must be an integer"):
-        studyconfig.resolve({"plan": {"servo": {"steps": 2.5}}})
-    # a key of earlier versions: the message says where it moved
-    with pytest.raises(studyconfig.ConfigError, match=r"plan\.servo_steps.*moved: write \[plan\.servo\] steps"):
-        studyconfig.resolve({"plan": {"servo_steps": 300}})
-    with pytest.raises(studyconfig.ConfigError, match=r"\[plan\.servo\] must be a table"):
-        studyconfig.resolve({"plan": {"servo": 3}})
-    with pytest.raises(studyconfig.ConfigError, match=r"\[plan\] PlanConfig.schemes: unknown scheme 'spline'"):
-        studyconfig.resolve({"plan": {"schemes": ["spline"]}})
-    with pytest.raises(studyconfig.ConfigError, match=r"\[scenarios\].*distance_m"):
-        studyconfig.resolve({"scenarios": {"distance_m": [0.5, 0.3]}})
-    with pytest.raises(studyconfig.ConfigError, match=r"robot\.model must be one of"):
-        studyconfig.resolve({"robot": {"model": "ur5"}})
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[plan\nborder_px = 1\n")
-    with pytest.raises(studyconfig.ConfigError, match="not valid TOML"):
-        studyconfig.load(bad)
-
-
-def test_config_takes_a_urdf_arm(tmp_path):
-    """``[robot] urdf = ...``: resolved to an absolute path (relative to the study file) and the
-    file's hash, parsed at once (a bad file fails by name before any work), rebuilt by ``build``,
-    and refused once the file changes (a different arm)."""
-    src = (pathlib.Path(__file__).resolve().parents[1] / "data" / "panda.urdf").read_text()
-    (tmp_path / "arms").mkdir()
-    (tmp_path / "arms" / "mine.urdf").write_text(src)
-    toml = tmp_path / "study.toml"
-    toml.write_text('[robot]\nurdf = "arms/mine.urdf"\ntip_link = "flange"\n')
-    r = studyconfig.load(toml)
-    assert r["robot"]["urdf"] == str(tmp_path / "arms" / "mine.urdf") and r["robot"]["tip_link"] == "flange"
-    assert len(r["robot"]["urdf_sha256"]) == 64 and "model" not in r["robot"]
-    assert studyconfig.digest(studyconfig.resolve(json.loads(json.dumps(r)))) == studyconfig.digest(r)  # idempotent
-    robot = studyconfig.build(r).robot
-    assert robot.n == 7 and robot.convention == "chain" and jv.ik_solver(robot) == "numeric"
-    np.testing.assert_allclose(np.asarray(jv.fk(robot, np.zeros(7)), float),
-                               np.asarray(jv.fk(jv.Robot.from_urdf(tmp_path / "arms" / "mine.urdf"), np.zeros(7))),
-                               atol=1e-6)
-    assert studyconfig.resolve({"robot": {"model": "panda"}})["robot"] == {"model": "panda"}
-    with pytest.raises(studyconfig.ConfigError, match=r"robot\.model.*not both"):
-        studyconfig.resolve({"robot": {"model": "ur5e", "urdf": "x.urdf"}})
-    with pytest.raises(studyconfig.ConfigError, match=r"robot\.tip_link need robot\.urdf"):
-        studyconfig.resolve({"robot": {"tip_link": "tool0"}})
-    with pytest.raises(studyconfig.ConfigError, match=r"robot\.urdf: cannot read .*nowhere\.urdf"):
-        studyconfig.resolve({"robot": {"urdf": "nowhere.urdf"}}, base_dir=tmp_path)
-    with pytest.raises(studyconfig.ConfigError, match=r"robot\.urdf .*tip_link: no <link name='link9'>"):
-        studyconfig.resolve({"robot": {"urdf": "arms/mine.urdf", "tip_link": "link9"}}, base_dir=tmp_path)
-    (tmp_path / "arms" / "mine.urdf").write_text(src.replace('velocity="2.175"', 'velocity="2.0"', 1))
-    with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
-        studyconfig.build(r)
-    with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
-        studyconfig.resolve(r)
-
-
-def test_cli_config_error_exits_2_without_traceback(tmp_path, capsys):
-    cfg = tmp_path / "c.toml"
-    cfg.write_text("[plan]\nboder_px = 3\n")
-    assert main(["study", "--config", str(cfg), "--out", str(tmp_path / "s"), "--n", "10"]) == 2
-    err = capsys.readouterr().err
-    assert "unknown key 'plan.boder_px'" in err and "Traceback" not in err
-    assert main(["sweep", "--param", "bogus", "--values", "1,2", "--out", str(tmp_path / "w"), "--n", "10"]) == 2
-    assert "cannot sweep 'bogus'" in capsys.readouterr().err
-    assert main(["sweep", "--param", "border_px", "--values", "1:2", "--out", str(tmp_path / "w")]) == 2
-    assert "start:stop:count" in capsys.readouterr().err
-    assert not (tmp_path / "s").exists()  # refused before anything was written
 
 
 # --------------------------------------------------------------------------- one process
@@ -363,40 +272,3 @@ def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, 
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["plan", "--study", str(out)]) == 2  # no --id
     assert "--id" in capsys.readouterr().err
-
-
-# --------------------------------------------------------------------------- another arm
-
-
-PANDA_URDF = str(pathlib.Path(__file__).resolve().parents[1] / "data" / "panda.urdf")
-
-
-@pytest.mark.parametrize("arm, n", [({"model": "ur5e"}, 192), ({"urdf": PANDA_URDF}, 96)], ids=["ur5e", "panda_urdf"])
-def test_another_arms_study_resumes_and_is_bitwise_the_same_across_chunks(arm, n, tmp_path, monkeypatch):
-    """A Universal Robots arm (its own closed-form IK) and a Panda read from a URDF (a chain, the
-    numeric IK, the null-space joint-limit task) through the whole pipeline: a real mix of
-    outcomes, the same rows in one chunk or three, and after an interrupted run."""
-    cfg = {**SMALL, "robot": arm}
-    one = study.run(tmp_path / "one", n, 7, chunk=n, config=cfg, progress=False)
-    ref = study.read(tmp_path / "one")
-    st = ref["status"].to_numpy(zero_copy_only=False)
-    print(f"{arm}: {dict(zip(*np.unique(st, return_counts=True)))}")
-    assert {"DIRECT", "WAYPOINTS"} <= set(st) and np.isin(st, ["DIRECT", "WAYPOINTS"]).mean() > 0.85
-    assert set(arm.items()) <= set(study.read_manifest(tmp_path / "one")["config"]["robot"].items())
-    real = pq.write_table
-    calls = {"n": 0}
-
-    def failing(table, where, **kw):  # the second chunk's write fails: the run stops there
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise OSError(28, "No space left on device")
-        return real(table, where, **kw)
-
-    monkeypatch.setattr(pq, "write_table", failing)
-    with pytest.raises(StudyError, match="No space left"):
-        study.run(tmp_path / "three", n, 7, chunk=n // 3, config=cfg, progress=False)
-    monkeypatch.setattr(pq, "write_table", real)
-    three = study.run(tmp_path / "three", n, 7, chunk=n // 3, config=cfg, progress=False, resume=True)
-    assert len(study.completed(tmp_path / "three")) == 3
-    _assert_same_rows(ref, study.read(tmp_path / "three"))
-    assert three["status_counts"] == one["status_counts"]

@@ -120,6 +120,7 @@ def test_camera_and_scenario_defaults_agree():
     assert np.mean(np.asarray(s.accepted)) > 0.99
 
 
+@pytest.mark.slow
 def test_a_generator_that_rarely_accepts_says_why():
     """An 8 mm lens sees 0.19 m at 0.32 m: the 20 cm cube never fits, and the user is told so."""
     with pytest.warns(scenarios.RarelyAcceptedWarning, match=r"only 0 of 64 tasks.*does not fit the view.*shorter lens"):

@@ -1,0 +1,91 @@
+"""Study configurations (``studies.config``): defaults, errors that name the key, a URDF arm,
+the CLI's exit code 2 without a traceback."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+import jaxvis as jv
+from jaxvis.cli.main import main
+from jaxvis.studies import config as studyconfig
+
+
+def test_config_defaults_and_named_errors(tmp_path):
+    r = studyconfig.resolve({"plan": {"border_px": 5}, "scenarios": {"distance_m": [0.3, 0.4]}})
+    assert r["plan"]["border_px"] == 5.0 and r["scenarios"]["distance_m"] == [0.3, 0.4]
+    assert r["camera"] == {"model": "xc_hr70", "focal_mm": 3.0, "fov_scale": 1.0}
+    assert studyconfig.digest(r) == studyconfig.digest(studyconfig.resolve(json.loads(json.dumps(r))))
+    with pytest.raises(studyconfig.ConfigError, match=r"unknown key 'plan\.boder_px'"):
+        studyconfig.resolve({"plan": {"boder_px": 5}})
+    with pytest.raises(studyconfig.ConfigError, match=r"unknown key 'planner'"):
+        studyconfig.resolve({"planner": {}})
+    with pytest.raises(studyconfig.ConfigError, match=r"plan\.border_px must be a number, got 'ten'"):
+        studyconfig.resolve({"plan": {"border_px": "ten"}})
+    with pytest.raises(studyconfig.ConfigError, match=r"plan\.servo\.steps must be an integer"):
+        studyconfig.resolve({"plan": {"servo": {"steps": 2.5}}})
+    # a key of earlier versions: the message says where it moved
+    with pytest.raises(studyconfig.ConfigError, match=r"plan\.servo_steps.*moved: write \[plan\.servo\] steps"):
+        studyconfig.resolve({"plan": {"servo_steps": 300}})
+    with pytest.raises(studyconfig.ConfigError, match=r"\[plan\.servo\] must be a table"):
+        studyconfig.resolve({"plan": {"servo": 3}})
+    with pytest.raises(studyconfig.ConfigError, match=r"\[plan\] PlanConfig.schemes: unknown scheme 'spline'"):
+        studyconfig.resolve({"plan": {"schemes": ["spline"]}})
+    with pytest.raises(studyconfig.ConfigError, match=r"\[scenarios\].*distance_m"):
+        studyconfig.resolve({"scenarios": {"distance_m": [0.5, 0.3]}})
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.model must be one of"):
+        studyconfig.resolve({"robot": {"model": "ur5"}})
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plan\nborder_px = 1\n")
+    with pytest.raises(studyconfig.ConfigError, match="not valid TOML"):
+        studyconfig.load(bad)
+
+
+def test_config_takes_a_urdf_arm(tmp_path):
+    """``[robot] urdf = ...``: resolved to an absolute path (relative to the study file) and the
+    file's hash, parsed at once (a bad file fails by name before any work), rebuilt by ``build``,
+    and refused once the file changes (a different arm)."""
+    src = (pathlib.Path(__file__).resolve().parents[1] / "data" / "panda.urdf").read_text()
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "mine.urdf").write_text(src)
+    toml = tmp_path / "study.toml"
+    toml.write_text('[robot]\nurdf = "arms/mine.urdf"\ntip_link = "flange"\n')
+    r = studyconfig.load(toml)
+    assert r["robot"]["urdf"] == str(tmp_path / "arms" / "mine.urdf") and r["robot"]["tip_link"] == "flange"
+    assert len(r["robot"]["urdf_sha256"]) == 64 and "model" not in r["robot"]
+    assert studyconfig.digest(studyconfig.resolve(json.loads(json.dumps(r)))) == studyconfig.digest(r)  # idempotent
+    robot = studyconfig.build(r).robot
+    assert robot.n == 7 and robot.convention == "chain" and jv.ik_solver(robot) == "numeric"
+    np.testing.assert_allclose(np.asarray(jv.fk(robot, np.zeros(7)), float),
+                               np.asarray(jv.fk(jv.Robot.from_urdf(tmp_path / "arms" / "mine.urdf"), np.zeros(7))),
+                               atol=1e-6)
+    assert studyconfig.resolve({"robot": {"model": "panda"}})["robot"] == {"model": "panda"}
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.model.*not both"):
+        studyconfig.resolve({"robot": {"model": "ur5e", "urdf": "x.urdf"}})
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.tip_link need robot\.urdf"):
+        studyconfig.resolve({"robot": {"tip_link": "tool0"}})
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.urdf: cannot read .*nowhere\.urdf"):
+        studyconfig.resolve({"robot": {"urdf": "nowhere.urdf"}}, base_dir=tmp_path)
+    with pytest.raises(studyconfig.ConfigError, match=r"robot\.urdf .*tip_link: no <link name='link9'>"):
+        studyconfig.resolve({"robot": {"urdf": "arms/mine.urdf", "tip_link": "link9"}}, base_dir=tmp_path)
+    (tmp_path / "arms" / "mine.urdf").write_text(src.replace('velocity="2.175"', 'velocity="2.0"', 1))
+    with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
+        studyconfig.build(r)
+    with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
+        studyconfig.resolve(r)
+
+
+def test_cli_config_error_exits_2_without_traceback(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[plan]\nboder_px = 3\n")
+    assert main(["study", "--config", str(cfg), "--out", str(tmp_path / "s"), "--n", "10"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key 'plan.boder_px'" in err and "Traceback" not in err
+    assert main(["sweep", "--param", "bogus", "--values", "1,2", "--out", str(tmp_path / "w"), "--n", "10"]) == 2
+    assert "cannot sweep 'bogus'" in capsys.readouterr().err
+    assert main(["sweep", "--param", "border_px", "--values", "1:2", "--out", str(tmp_path / "w")]) == 2
+    assert "start:stop:count" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()  # refused before anything was written
