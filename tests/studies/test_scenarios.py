@@ -54,6 +54,13 @@ def test_accepted_tasks_meet_the_documented_conditions(draw):
     T_obj = np.asarray(jax.vmap(lambda s: s.T_base_obj(ROBOT))(draw.scenario))
     r = np.linalg.norm(T_obj[:, :2, 3], axis=1)
     np.testing.assert_allclose(r, prm["target_radius_m"], atol=2e-3)
+    # ``template``: the shapes and dtypes drawn, nothing drawn, valid (the studies check their
+    # settings against it before generating anything).
+    shape = jv.scenarios.template(ROBOT)
+    for f in ("q_initial", "T_cam_obj_initial", "T_cam_obj_goal", "T_ee_cam", "points_obj"):
+        a, b = np.asarray(getattr(shape, f)), np.asarray(getattr(draw.scenario, f))
+        assert a.shape == b.shape[1:] and a.dtype == b.dtype, f
+    jv.validate(ROBOT, CAM, shape, jv.PlanConfig())
     np.testing.assert_allclose(T_obj[:, 2, 3], prm["target_height_m"], atol=2e-3)
     assert np.all(np.abs(np.degrees(np.arctan2(T_obj[:, 1, 3], T_obj[:, 0, 3]))) <= 45.0 + 0.5)
     assert np.allclose(T_obj[:, 2, :3], [0, 0, 1], atol=1e-3)  # upright: only yaw
