@@ -12,11 +12,15 @@ import numpy as np
 
 from jaxvis.analysis.certify import certify_plan
 from jaxvis.analysis.refine import RefineConfig, refine_plan
+from jaxvis.batch.certify import certify_batch
+from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.pool import built_once
+from jaxvis.batch.refine import refine_batch
 from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_config, scenario
 from jaxvis.paper import figures
 from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
 from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
+from jaxvis.studies.runner import COMPUTE_BLOCK
 
 
 def add(sub) -> None:
@@ -32,7 +36,11 @@ def add(sub) -> None:
 def main(args) -> int:
     refine = refine_config(args)
     robot, cam, sc, cfg, what = scenario(args)
-    run(robot, cam, sc, cfg, what, refine=refine, certify=args.certify, json_path=args.json, figure=args.figure)
+    # A study's task runs through the study's own programs and block, so the plan printed is
+    # its row in the study, bitwise.
+    chunk = COMPUTE_BLOCK if args.study else None
+    run(robot, cam, sc, cfg, what, refine=refine, certify=args.certify, json_path=args.json, figure=args.figure,
+        chunk=chunk)
     return 0
 
 
@@ -97,17 +105,61 @@ def _jit(name, fn):
     return built_once(("cli plan", name), lambda: jax.jit(fn))
 
 
+class _Single:
+    """Plan, refine and certify one scenario: single-scenario programs."""
+
+    @staticmethod
+    def plan(robot, cam, sc, cfg):
+        return _jit("plan", plan)(robot, cam, sc, cfg)
+
+    @staticmethod
+    def refine(robot, cam, sc, p, cfg, rcfg):
+        return _jit("refine", refine_plan)(robot, cam, sc, p, cfg, rcfg)
+
+    @staticmethod
+    def certify(robot, cam, sc, p, cfg):
+        return _jit("certify", certify_plan)(robot, cam, sc, p, cfg)
+
+
+class _Batched:
+    """The same through the batch entry points on a batch of one, in blocks of ``chunk``."""
+
+    def __init__(self, chunk: int):
+        self.chunk = chunk
+
+    @staticmethod
+    def _one(tree):
+        return jax.tree_util.tree_map(lambda x: np.asarray(x)[None], tree)
+
+    @staticmethod
+    def _first(tree):
+        return jax.tree_util.tree_map(lambda x: np.asarray(x)[0], tree)
+
+    def plan(self, robot, cam, sc, cfg):
+        return self._first(plan_batch(robot, cam, self._one(sc), cfg, chunk=self.chunk))
+
+    def refine(self, robot, cam, sc, p, cfg, rcfg):
+        return self._first(refine_batch(robot, cam, self._one(sc), self._one(p), cfg, rcfg, chunk=self.chunk))
+
+    def certify(self, robot, cam, sc, p, cfg):
+        c = certify_batch(robot, cam, self._one(sc), self._one(p), cfg, chunk=self.chunk)
+        return self._first(c.segments), bool(c.certified[0])
+
+
 def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None, certify: bool = False,
-        json_path=None, figure=None) -> dict:
+        json_path=None, figure=None, chunk: int | None = None) -> dict:
     """Plan ``scenario``; ``refine``: a ``RefineConfig`` to refine with; ``certify``: certify the
-    final plan's segments. Prints the tables; returns (and writes to ``json_path``) the record."""
-    p = _jit("plan", plan)(robot, cam, scenario, cfg)
+    final plan's segments. ``chunk``: run through ``plan_batch`` / ``refine_batch`` /
+    ``certify_batch`` in blocks of ``chunk`` (a study's task: the study's results bitwise); default
+    the single-scenario programs. Prints the tables; returns (and writes to ``json_path``) the record."""
+    calls = _Single() if chunk is None else _Batched(chunk)
+    p = calls.plan(robot, cam, scenario, cfg)
     out = {"scenario": what, "border_px": float(cfg.border_px), "plan": _plan_dict(p, cfg)}
     print(what)
     _print_plan("planned", out["plan"])
     final = p
     if refine is not None:
-        r = _jit("refine", refine_plan)(robot, cam, scenario, p, cfg, refine)
+        r = calls.refine(robot, cam, scenario, p, cfg, refine)
         final = r.plan
         out["refined"] = {**_plan_dict(r.plan, cfg), "margin_before_px": float(r.margin_before_px),
                           "margin_after_px": float(r.margin_after_px), "dropped": int(r.dropped),
@@ -119,7 +171,7 @@ def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None
         else:
             print(f"\nrefine: nothing to refine ({Status(int(p.status)).name} plan)")
     if certify:
-        certs, ok = _jit("certify", certify_plan)(robot, cam, scenario, final, cfg)
+        certs, ok = calls.certify(robot, cam, scenario, final, cfg)
         n_seg = int(final.n_waypoints) + 1
         out["certified"] = {
             "plan": bool(ok),

@@ -323,6 +323,7 @@ def test_cartesian_line_and_geodesic():
             np.testing.assert_allclose(np_rotvec(T0[:3, :3].T @ Tk[:3, :3]), sk * w01, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_cartesian_flags_singularity_crossing():
     # The arm leans forward, then backward in the same vertical plane: the straight flange path
     # passes over the J1 axis, where the start's branch needs J1 = pi (beyond +-175 deg), and

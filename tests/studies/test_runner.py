@@ -265,7 +265,9 @@ def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, 
     assert f"scenario {k} of the study" in text and "refined:" in text and "certified visible" in text
     d = json.loads(j.read_text())
     assert d["plan"]["status"] == "WAYPOINTS"
-    assert d["plan"]["min_margin_px"] == pytest.approx(float(rows["min_margin_px"].to_numpy()[k]), abs=1e-3)
+    # Through the study's programs: its row, bitwise (the row stores the margin as float32).
+    assert np.float32(d["plan"]["min_margin_px"]) == rows["min_margin_px"].to_numpy()[k]
+    assert d["plan"]["waypoints"] == int(rows["n_waypoints"].to_numpy()[k])
     assert d["refined"]["margin_after_px"] >= d["refined"]["margin_before_px"] == pytest.approx(d["plan"]["min_margin_px"])
     assert len(d["refined"]["q"]) == d["refined"]["waypoints"] + 2
     assert len(d["certified"]["segments"]) == d["refined"]["waypoints"] + 1

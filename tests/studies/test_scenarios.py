@@ -117,6 +117,7 @@ def test_bad_options_name_the_option(opts, match):
         scenarios.random(ROBOT, CAM, 4, **opts)
 
 
+@pytest.mark.slow
 def test_camera_and_scenario_defaults_agree():
     """The default lens is the one the generator's defaults are drawn for: nearly every task accepted."""
     cam = jv.cameras.xc_hr70(dtype=jnp.float32)  # the module's camera (one compiled generator)
