@@ -209,21 +209,29 @@ def _urdf_robot(body: dict, base_dir) -> dict:
     if "urdf" not in body:
         raise ConfigError("config: robot.base_link / robot.tip_link need robot.urdf (the file they name links of)")
     path = os.path.abspath(os.path.join(os.fspath(base_dir or os.getcwd()), os.path.expanduser(body["urdf"])))
+    data, sha256 = _read_urdf(path, body.get("urdf_sha256"))  # a hash: a resolved configuration again
+    try:
+        urdf.read_chain(data.decode("utf-8", errors="replace"), body.get("base_link"), body.get("tip_link"))
+    except ValueError as e:
+        raise ConfigError(f"config: robot.urdf ({path}): {e}") from None
+    out = {"urdf": path, "urdf_sha256": sha256}
+    out.update({k: body[k] for k in ("base_link", "tip_link") if k in body})
+    return out
+
+
+def _read_urdf(path: str, sha256: str | None = None) -> tuple:
+    """``(bytes, SHA-256 hex)`` of the URDF file at ``path``; ``ConfigError`` if it cannot be read,
+    or if ``sha256`` is given and the file no longer has it (another arm than the study's)."""
     try:
         with open(path, "rb") as f:
             data = f.read()
     except OSError as e:
         raise ConfigError(f"config: robot.urdf: cannot read {path}: {e.strerror or e}") from None
-    try:
-        urdf.read_chain(data.decode("utf-8", errors="replace"), body.get("base_link"), body.get("tip_link"))
-    except ValueError as e:
-        raise ConfigError(f"config: robot.urdf ({path}): {e}") from None
-    out = {"urdf": path, "urdf_sha256": hashlib.sha256(data).hexdigest()}
-    if body.get("urdf_sha256", out["urdf_sha256"]) != out["urdf_sha256"]:
+    digest = hashlib.sha256(data).hexdigest()
+    if sha256 is not None and digest != sha256:
         raise ConfigError(f"config: robot.urdf: {path} changed since the study was configured "
                           "(its SHA-256 differs): a different arm; start a new study for it")
-    out.update({k: body[k] for k in ("base_link", "tip_link") if k in body})
-    return out
+    return data, digest
 
 
 def _overlay(where: str, out: dict, body: dict) -> None:
@@ -322,14 +330,7 @@ def _build_robot(spec: dict, dtype):
 
     if "urdf" not in spec:
         return getattr(robots, spec["model"])(dtype=dtype)
-    try:
-        with open(spec["urdf"], "rb") as f:
-            data = f.read()
-    except OSError as e:
-        raise ConfigError(f"config: robot.urdf: cannot read {spec['urdf']}: {e.strerror or e}") from None
-    if hashlib.sha256(data).hexdigest() != spec["urdf_sha256"]:
-        raise ConfigError(f"config: robot.urdf: {spec['urdf']} changed since the study was configured "
-                          "(its SHA-256 differs): a different arm; start a new study for it")
+    data, _ = _read_urdf(spec["urdf"], spec["urdf_sha256"])
     # a URDF of a spherical-wrist or Universal Robots arm is solved in closed form (as DH)
     return prefer_closed_form(Robot.from_urdf(data.decode("utf-8", errors="replace"), spec.get("base_link"),
                                               spec.get("tip_link"), dtype=dtype))
