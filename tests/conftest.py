@@ -15,6 +15,9 @@ jax.config.update("jax_enable_x64", True)
 import tempfile  # noqa: E402
 
 COMPILE_CACHE = os.environ.setdefault("JAXVIS_TEST_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxvis-jit-"))
+# The command line's own cache (jaxvis.batch.compile_cache), for the CLI tests run in this
+# process and in subprocesses: the session's, never the user's.
+os.environ["JAXVIS_COMPILE_CACHE"] = COMPILE_CACHE
 jax.config.update("jax_compilation_cache_dir", COMPILE_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

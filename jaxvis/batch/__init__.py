@@ -1,12 +1,13 @@
 """Batches: the one host edge that validates, pads, compiles once and spreads blocks over the
-devices (plan, refine, certify, sensitivity), and the CPU device split."""
+devices (plan, refine, certify, sensitivity), the CPU device split, and the command line's
+persistent compilation cache."""
 
-from jaxvis.batch import certify, devices, plan, pool, refine, sensitivity
+from jaxvis.batch import certify, compile_cache, devices, plan, pool, refine, sensitivity
 from jaxvis.batch.certify import PlanCertificates, certify_batch
 from jaxvis.batch.devices import split_cpu
 from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.refine import refine_batch
 from jaxvis.batch.sensitivity import Report, analyze, report_markdown
 
-__all__ = ["PlanCertificates", "Report", "analyze", "certify", "certify_batch", "devices", "plan", "plan_batch",
+__all__ = ["PlanCertificates", "Report", "analyze", "certify", "certify_batch", "compile_cache", "devices", "plan", "plan_batch",
            "pool", "refine", "refine_batch", "report_markdown", "sensitivity", "split_cpu"]
