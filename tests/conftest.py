@@ -12,9 +12,13 @@ jax.config.update("jax_enable_x64", True)
 # One persistent compilation cache for the session, shared with the tests' subprocesses (which
 # set JAX_ENABLE_X64 too, so their programs are the same): each large planner program is then
 # compiled once, not once per process.
+import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
-COMPILE_CACHE = os.environ.setdefault("JAXVIS_TEST_COMPILE_CACHE", tempfile.mkdtemp(prefix="jaxvis-jit-"))
+_OWN_CACHE = "JAXVIS_TEST_COMPILE_CACHE" not in os.environ  # made here, not inherited or given
+if _OWN_CACHE:  # (xdist's workers inherit the controller's)
+    os.environ["JAXVIS_TEST_COMPILE_CACHE"] = tempfile.mkdtemp(prefix="jaxvis-jit-")
+COMPILE_CACHE = os.environ["JAXVIS_TEST_COMPILE_CACHE"]
 # The command line's own cache (jaxvis.batch.compile_cache), for the CLI tests run in this
 # process and in subprocesses: the session's, never the user's.
 os.environ["JAXVIS_COMPILE_CACHE"] = COMPILE_CACHE
@@ -55,3 +59,10 @@ def puma():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def pytest_unconfigure(config):
+    # The session's cache goes with the session: removed by the process that made it (the
+    # xdist controller, or the one process), never by a worker or a caller who gave the path.
+    if _OWN_CACHE and not hasattr(config, "workerinput"):
+        shutil.rmtree(COMPILE_CACHE, ignore_errors=True)
