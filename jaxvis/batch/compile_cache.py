@@ -3,10 +3,11 @@ compiled again, by the next ``jaxvis`` process on this machine.
 
 Compilation takes most of a first call's time (on a 2-core 2.0 GHz machine, about 90 s of
 XLA compilation for ``plan_batch``'s four programs, beside 30 s of tracing), and every
-``jaxvis`` command is a new process; with the cache, ``jaxvis demo`` went from 133 s to 44 s
-there the second time, with the same report byte for byte. JAX can keep compiled executables on disk, keyed by the
+``jaxvis`` command is a new process. JAX can keep compiled executables on disk, keyed by the
 program, the jaxlib version, the XLA flags and the device topology, so a loaded executable is
 the one that would have been compiled, and results are bitwise the same with or without it.
+With the cache, ``jaxvis demo`` went from 133 s to 44 s on that machine the second time, and
+wrote the same report byte for byte.
 
 The library itself never turns the cache on (a program that imports jaxvis keeps JAX's
 settings); ``enable`` is what the command line calls, and what a script may call too.
