@@ -66,7 +66,7 @@ def test_the_cli_option_and_the_benchmark_without_it(capsys):
 
 
 _PROCESS = """
-import json, sys, time
+import json, sys
 import jax, numpy as np
 from jaxvis.batch import compile_cache
 compile_cache.enable(sys.argv[1])
