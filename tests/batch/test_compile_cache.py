@@ -81,6 +81,7 @@ print(json.dumps({"hits": len(hits), "T": np.asarray(T).tolist()}))
 """
 
 
+@pytest.mark.slow  # two fresh processes
 def test_a_second_process_loads_what_the_first_compiled(tmp_path):
     env = subprocess_env()
     env.pop("JAX_COMPILATION_CACHE_DIR")  # this test's own directory, not the session's

@@ -171,6 +171,18 @@ def test_ik_polish_float32_does_not_make_it_worse(u):
     assert worst_p <= worst + 1e-6
 
 
+@pytest.mark.slow
+def test_ik_polish_float32_returns_unreachable_branches_unpolished(rng):
+    r32 = ROBOTS["crs_a465"].astype(jnp.float32)
+    T = np.eye(4)
+    T[:3, :3] = np_random_rotation(rng)
+    T[:3, 3] = [3.0, -2.0, 1.5]
+    sol, sol_p = _ik(r32, jnp.asarray(T, jnp.float32)), _ik(r32, jnp.asarray(T, jnp.float32), polish_steps=2)
+    assert not np.asarray(sol_p.reachable).any() and np.all(np.isfinite(np.asarray(sol_p.q)))
+    # (equal up to float32 rounding: the two paths are compiled as different graphs)
+    np.testing.assert_allclose(np.asarray(sol_p.q), np.asarray(sol.q), atol=1e-6, rtol=0)
+
+
 def test_pose_error_matches_numpy(rng):
     """The residual the polish drives to zero: [dp; rotvec(R_target R^T)], world frame."""
     T = np_random_transform(rng)
@@ -197,11 +209,6 @@ def test_ik_unreachable_far_pose(name, dtype, rng):
     assert not np.asarray(sol.reachable).any()
     assert not np.asarray(sol.valid).any()
     assert np.all(np.isfinite(np.asarray(sol.q)))
-    if dtype == jnp.float32 and name == "crs_a465":  # unreachable branches are returned unpolished
-        sol_p = _ik(robot, jnp.asarray(T, dtype), polish_steps=2)
-        assert not np.asarray(sol_p.reachable).any()
-        # (equal up to float32 rounding: the two paths are compiled as different graphs)
-        np.testing.assert_allclose(np.asarray(sol_p.q), np.asarray(sol.q), atol=1e-6, rtol=0)
 
 
 def test_ik_unreachable_inside_puma_shoulder_offset(puma):

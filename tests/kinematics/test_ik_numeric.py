@@ -132,16 +132,23 @@ def test_settings_shape_the_solution_and_bad_settings_are_named():
             jv.NumericIK(**{field: bad})
 
 
-def test_a_bent_wrist_is_refused_by_name_then_solved_numerically():
-    """alpha says spherical wrist but a5 != 0: the closed form would be silently wrong, so the
-    host edge names the field; with ``numeric_ik`` set the same arm solves."""
-    bent = jv.robots.crs_a465(a=[0.0, 0.3048, 0.0, 0.0, 0.05, 0.0])
+BENT = dict(a=[0.0, 0.3048, 0.0, 0.0, 0.05, 0.0])  # alpha says spherical wrist, but a5 != 0
+
+
+def test_a_bent_wrist_is_refused_by_name():
+    """The closed form would be silently wrong, so the host edge names the field."""
+    bent = jv.robots.crs_a465(**BENT)
+    with pytest.raises(ValueError, match=r"robot\.a\[4\]: must be 0 for a spherical wrist.*numeric_ik"):
+        jv.ik(bent, np_fk(bent, np.zeros(6)))
+    jv.kinematics.check_closed_form(dataclasses.replace(bent, numeric_ik=jv.NumericIK()))
+
+
+@pytest.mark.slow  # compiles the numeric IK (~8 s)
+def test_a_bent_wrist_with_numeric_ik_set_solves():
+    bent = jv.robots.crs_a465(**BENT)
     q = np.array([0.2, -0.5, 1.0, 0.3, 0.6, -0.4])
     T = np_fk(bent, q)
-    with pytest.raises(ValueError, match=r"robot\.a\[4\]: must be 0 for a spherical wrist.*numeric_ik"):
-        jv.ik(bent, T)
     fixed = dataclasses.replace(bent, numeric_ik=jv.NumericIK())
-    jv.kinematics.check_closed_form(fixed)
     sol = jv.ik(fixed, T)
     Q, V = np.asarray(sol.q), np.asarray(sol.valid)
     assert V.any() and np.abs(_wrap(Q[V] - q)).max(-1).min() < 1e-6

@@ -338,6 +338,7 @@ def test_cartesian_flags_singularity_crossing():
     assert np.abs(np.diff(q, axis=0)).max() > interp.MAX_STEP_RAD  # and it jumped
 
 
+@pytest.mark.slow
 def test_cartesian_flags_wrist_singularity_jump():
     # q5 goes from +0.4 to -0.4: the straight path crosses the wrist singularity, where the
     # start's branch (q5 >= 0) swings q4 and q6 by about pi between two samples. Every sample
@@ -351,6 +352,7 @@ def test_cartesian_flags_wrist_singularity_jump():
     assert np.abs(np.diff(np.asarray(q), axis=0)).max() > 3.0
 
 
+@pytest.mark.slow
 def test_cartesian_flags_end_on_another_branch():
     q0, _ = _cartesian_pair()
     # The wrist flip (q4 + pi, -q5, q6 + pi) reaches the same flange pose on another branch.
@@ -453,6 +455,7 @@ def test_sequential_duration_each_joint_at_its_speed():
     np.testing.assert_allclose(vr, 1.0, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_cartesian_duration_from_path():
     q0, q1 = _cartesian_pair()
     s = np.asarray(interp.dense_s(S_CART))
@@ -477,6 +480,7 @@ def test_zero_move_takes_no_time(scheme):
     np.testing.assert_array_equal(q, np.tile(q0, (5, 1)))
 
 
+@pytest.mark.slow
 def test_cartesian_zero_move_takes_no_time():
     q0, _ = _cartesian_pair()
     q, ok, T, _ = cartesian(ROBOT, q0, q0)

@@ -152,6 +152,7 @@ def test_servo_camera_converges_to_the_goal_pose_on_near_straight_image_paths():
     assert np.abs(np.asarray(r.uv[-1]) - np.asarray(r.uv[-2])).max() == 0.0  # frozen after convergence
 
 
+@pytest.mark.slow
 def test_error_decreases_exponentially_at_rate_one_minus_gain_dt():
     sc = _camera_scenario(np.deg2rad(1.0) * np.array([0.0, 0.6, 0.8]), [0.002, -0.001, 0.003])
     for gain, dt in ((0.5, 0.05), (2.0, 0.05)):
@@ -257,6 +258,7 @@ def test_sigma_min_estimate_along_a_path_matches_svd(crs):
     assert bool(r.near_singular)
 
 
+@pytest.mark.slow
 def test_dls_bounds_joint_speeds_near_a_wrist_singularity(crs):
     sc = _robot_scenario(crs, Q_WRIST, [0.02, -0.02, 0.03, 0.3, -0.06, -0.2])
     out = {}
