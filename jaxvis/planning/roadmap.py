@@ -241,10 +241,12 @@ def sample_views(key, scenario: Scenario, cfg: PlanConfig, K: int) -> Array:
     return jax.vmap(se3.inverse)(T_obj_cam)
 
 
-def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, k_pick, seen, sol_q, sol_valid,
+def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, k_pick, seen, sol_q, sol_valid,
                    q_servo):
-    """The roadmap's graph and its shortest path (see ``roadmap``); returns ``(path
-    (path_nodes, n), count, goal branch, connected, nodes, edges, path waypoints)``."""
+    """The roadmap's nodes and checked edges (see ``roadmap``); returns ``(q_nodes (V, n),
+    valid (V,), A (V, V) the edges that passed, W (V, V))``: node 0 the start, nodes ``1 .. B``
+    the goal's IK branches, ``W`` the joint travel of each edge in ``A``, ``inf`` elsewhere
+    (both symmetric)."""
     rc = cfg.roadmap
     dt, n = q0.dtype, q0.shape[0]
     servo_ok = within_limits(robot, q_servo) & jax.vmap(
@@ -279,9 +281,20 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     ok = ok & upper[ea, eb]
     A = jnp.zeros((V, V), bool).at[ea, eb].set(ok)
     A = A | A.T  # joint-space segments are checked one way and used both ways
-    W = jnp.where(A, D, jnp.inf)
-    # Bellman-Ford, pulling over the dense edge matrix until nothing improves (fixed shapes).
-    dist0 = jnp.where(jnp.arange(V) == 0, 0.0, jnp.inf).astype(dt)
+    return q_nodes, valid, A, jnp.where(A, D, jnp.inf)
+
+
+def shortest_path(W: Array) -> tuple[Array, Array]:
+    """Shortest paths from node 0 over the dense edge weights ``W`` ``(V, V)`` (``inf``: no
+    edge): ``(dist (V,), pred (V,) int32)`` (jittable; batch it with ``vmap``).
+
+    Bellman-Ford, pulling over the dense matrix until nothing improves (at most ``V`` rounds):
+    fixed shapes and no host round trip, so it runs inside the roadmap's program. Measured
+    against ``scipy.sparse.csgraph.dijkstra`` on the roadmap's own graphs by
+    ``benchmarks/bench_graph_search.py``.
+    """
+    V = W.shape[0]
+    dist0 = jnp.where(jnp.arange(V) == 0, 0.0, jnp.inf).astype(W.dtype)
 
     def body(state):
         dist, _, it = state
@@ -289,7 +302,17 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
         return new, jnp.any(new < dist), it + 1
 
     dist, _, _ = jax.lax.while_loop(lambda s: s[1] & (s[2] < V), body, (dist0, jnp.asarray(True), jnp.int32(0)))
-    pred = jnp.argmin(dist[:, None] + W, axis=0).astype(jnp.int32)
+    return dist, jnp.argmin(dist[:, None] + W, axis=0).astype(jnp.int32)
+
+
+def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, k_pick, seen, sol_q, sol_valid,
+                   q_servo):
+    """The roadmap's graph and its shortest path (see ``roadmap``); returns ``(path
+    (path_nodes, n), count, goal branch, connected, nodes, edges, path waypoints)``."""
+    dt = q0.dtype
+    q_nodes, valid, A, W = _roadmap_edges(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q, sol_valid, q_servo)
+    V, B = q_nodes.shape[0], direct.q_goal.shape[0]
+    dist, pred = shortest_path(W)
     goal_cost = jnp.where((jnp.arange(V) >= 1) & (jnp.arange(V) <= B), dist, jnp.inf)
     t = jnp.argmin(goal_cost).astype(jnp.int32)
     connected = jnp.isfinite(goal_cost[t])
@@ -302,11 +325,40 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     _, seq = jax.lax.scan(back, t, None, length=V - 1)
     seq = jnp.concatenate([t[None], seq])  # goal ... start, then the start repeated
     m = jnp.argmax(seq == 0).astype(jnp.int32) + 1  # nodes on the graph path
-    P = rc.path_nodes
+    P = cfg.roadmap.path_nodes
     pos = jnp.round(jnp.arange(P, dtype=dt) * ((m - 1).astype(dt) / (P - 1))).astype(jnp.int32)  # 0 .. m - 1
     path = seq[m - 1 - pos]  # start first, goal last
     count = jnp.where(connected, P, 2)
     return q_nodes[path], count, t - 1, connected, jnp.sum(valid), jnp.sum(A) // 2, jnp.where(connected, m - 2, -1)
+
+
+def _roadmap_views(cam, scenario: Scenario, cfg: PlanConfig, T_base_obj):
+    """The roadmap's ``2 * nodes`` sampled views of a task: ``(flange poses, the key that picks
+    the nodes, which views see the whole target with the border)``."""
+    rc = cfg.roadmap
+    key = jax.random.fold_in(jax.random.key(jnp.asarray(rc.seed, jnp.uint32)), task_hash(scenario))
+    k_views, k_pick = jax.random.split(key)
+    T_cam_obj = sample_views(k_views, scenario, cfg, 2 * rc.nodes)
+    seen = jax.vmap(lambda T: pose_margin(cam, T, scenario.points_obj, cfg.border_px) >= 0)(T_cam_obj)
+    return jax.vmap(lambda T: se3.goal_flange_pose(T_base_obj, T, scenario.T_ee_cam))(T_cam_obj), k_pick, seen
+
+
+def roadmap_graph(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
+                  servo_q: Array, steps_used: Array) -> tuple[Array, Array, Array]:
+    """The graph the roadmap of one task searches (jittable), to inspect it or to measure
+    searches on it: ``(q_nodes (V, n) rad, valid (V,), W (V, V))``. Node 0 is the start, nodes
+    ``1 .. B`` the goal's IK branches; ``W`` holds the joint travel (rad) of every edge that passed
+    its check and ``inf`` elsewhere. ``shortest_path(W)`` is the search the roadmap makes on it.
+    """
+    rc = cfg.roadmap
+    q0 = jnp.asarray(scenario.q_initial)
+    T_base_obj = scenario.T_base_obj(robot)
+    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    poses, k_pick, seen = _roadmap_views(cam, scenario, cfg, T_base_obj)
+    sols = jax.vmap(lambda T: ik(robot, T, q_ref=q0))(poses)
+    q_servo = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
+    q_nodes, valid, _, W = _roadmap_edges(robot, cam, view, cfg, q0, direct, k_pick, seen, sols.q, sols.valid, q_servo)
+    return q_nodes, valid, W
 
 
 def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, direct: DirectResult,
@@ -332,11 +384,8 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
         poses.append(jax.vmap(lambda q: fk(robot, q))(q_servo_b))
         refs.append(q_servo_b)  # each pose's branches nearest the servo's own values by whole turns
     if rc.roadmap:
-        key = jax.random.fold_in(jax.random.key(jnp.asarray(rc.seed, jnp.uint32)), task_hash(scenario))
-        k_views, k_pick = jax.random.split(key)
-        T_cam_obj = sample_views(k_views, scenario, cfg, 2 * rc.nodes)
-        seen = jax.vmap(lambda T: pose_margin(cam, T, scenario.points_obj, cfg.border_px) >= 0)(T_cam_obj)
-        poses.append(jax.vmap(lambda T: se3.goal_flange_pose(T_base_obj, T, scenario.T_ee_cam))(T_cam_obj))
+        views, k_pick, seen = _roadmap_views(cam, scenario, cfg, T_base_obj)
+        poses.append(views)
         refs.append(jnp.broadcast_to(q0, (2 * rc.nodes, n)))
     sols = jax.vmap(lambda T, r: ik(robot, T, q_ref=r))(jnp.concatenate(poses), jnp.concatenate(refs))
     sol_q, sol_valid = sols.q, sols.valid

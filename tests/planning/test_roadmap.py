@@ -6,14 +6,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import np_fk, np_plan_check, subprocess_env
+from helpers import np_fk, np_plan_check
 
 import jaxvis as jv
 from jaxvis import Method, Plan, Status, plan_batch
@@ -92,7 +90,7 @@ def _subset(tree, idx):
     return jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], tree)
 
 
-def test_bitwise_the_same_whatever_the_order_the_neighbours_and_the_device_count(planned, tmp_path):
+def test_bitwise_the_same_whatever_the_order_and_the_neighbours(planned):
     robot, cam, scs, _, full = planned
     later = np.nonzero(np.isin(full.paper_status, (Status.WAYPOINTS_EXHAUSTED, Status.SERVO_FAILED)))[0]
     idx = np.concatenate([later[:24], np.nonzero(full.paper_status == Status.DIRECT)[0][:4]])[::-1]
@@ -104,25 +102,8 @@ def test_bitwise_the_same_whatever_the_order_the_neighbours_and_the_device_count
     for f in Plan._fields:
         a, b = getattr(other, f), getattr(full, f)[idx]
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f
-    # Two devices (a subprocess: the device count is fixed when JAX starts).
-    np.savez(tmp_path / "in.npz", **{f.name: getattr(sub, f.name) for f in dataclasses.fields(sub)})
-    code = f"""
-import dataclasses, numpy as np, jax, jaxvis as jv
-d = np.load({str(tmp_path / 'in.npz')!r})
-sc = jv.Scenario(**{{k: d[k] for k in d.files}})
-cfg = jv.PlanConfig(border_px=10.0, schemes=("linear",), samples=64, max_frames=0,
-                    servo=jv.ServoConfig(steps=300), roadmap=jv.RoadmapConfig(nodes=64, neighbors=12))
-assert len(jax.devices()) == 2
-p = jv.plan_batch(jv.robots.crs_a465(), jv.cameras.xc_hr70(), sc, cfg, chunk=64)
-np.savez({str(tmp_path / 'out.npz')!r}, **p._asdict())
-"""
-    env = dict(subprocess_env(), XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr[-3000:]
-    two = np.load(tmp_path / "out.npz")
-    for f in Plan._fields:
-        a, b = two[f], getattr(full, f)[idx]
-        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f
+    # Two devices: tests/studies/test_runner.py's kill -9 test plans chunks with branch-waypoint
+    # and roadmap plans on two devices and compares them bitwise with one device's.
 
 
 def _no_path_task():
@@ -168,6 +149,33 @@ def test_a_task_without_a_visible_path_ends_no_path_found():
     assert Status(int(p.status)) == Status.NO_PATH_FOUND
     assert int(p.method) == Method.NONE
     assert int(p.roadmap_nodes) >= 2  # the roadmap ran: the start and the goal branch at least
+
+
+def test_roadmap_graph_is_the_graph_the_roadmap_searched(planned):
+    """``roadmap.roadmap_graph`` (what bench_graph_search measures on) rebuilds, task by task, the
+    graph whose size the plan reports, and its shortest path reaches a goal branch."""
+    from jaxvis.planning.ibvs.robot import servo
+
+    robot, cam, scs, _, full = planned
+    idx = np.nonzero(full.method == Method.ROADMAP)[0][:8]
+    assert idx.size >= 2
+    sub = jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], scs)
+
+    def one(sc):
+        direct = jv.evaluate_direct(robot, cam, sc, CFG)
+        res = servo(robot, cam, sc, CFG.servo)
+        q_nodes, valid, W = rm.roadmap_graph(robot, cam, sc, CFG, direct, res.q, res.steps_used)
+        return q_nodes, valid, W, rm.shortest_path(W)[0]
+
+    B = jax.eval_shape(lambda: jv.ik(robot, jnp.eye(4)).valid).shape[0]  # the goal's branches: nodes 1 .. B
+    q_nodes, valid, W, dist = map(np.asarray, jax.jit(jax.vmap(one))(sub))
+    np.testing.assert_array_equal(valid.sum(axis=1), full.roadmap_nodes[idx])
+    np.testing.assert_array_equal(np.isfinite(W).sum(axis=(1, 2)) // 2, full.roadmap_edges[idx])
+    np.testing.assert_array_equal(W, np.swapaxes(W, 1, 2))
+    fin = np.isfinite(W)
+    D = np.linalg.norm(q_nodes[:, :, None] - q_nodes[:, None], axis=-1)
+    np.testing.assert_allclose(W[fin], D[fin], rtol=1e-12)  # weights: joint travel (rad)
+    assert np.isfinite(dist[:, 1:B + 1]).any(axis=1).all()  # the start reaches a goal branch
 
 
 def test_task_hash_and_views():
