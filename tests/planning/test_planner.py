@@ -79,15 +79,13 @@ def test_failure_statuses(jplan):
     assert Status(int(p.status)) == Status.SERVO_FAILED and int(p.method) == jv.Method.NONE
     assert not bool(p.servo_converged) and int(p.servo_steps) == CFG.servo.steps
     assert Status(int(jplan(robot, cam, sc, flat).status)) == Status.WAYPOINTS_EXHAUSTED
-    # With them, the paper's verdict stays readable, and a later stage plans despite the servo
-    # (with max_depth 0, no room for a waypoint, nothing can: NO_PATH_FOUND).
+    # With them, the paper's verdict stays readable, and a later stage plans despite the servo.
+    # (NO_PATH_FOUND, with the paper's verdict beside it and no method: tests/planning/
+    # test_roadmap.py, on a task built to have no visible path; plan == plan_batch: below.)
     p = jplan(robot, cam, sc, dataclasses.replace(CFG, servo=slow))
     assert Status(int(p.paper_status)) == Status.SERVO_FAILED
     assert Status(int(p.status)) == Status.WAYPOINTS
     assert int(p.method) in (jv.Method.BRANCH_WAYPOINTS, jv.Method.ROADMAP)
-    p = jplan(robot, cam, sc, dataclasses.replace(flat, roadmap=CFG.roadmap))
-    assert Status(int(p.paper_status)) == Status.WAYPOINTS_EXHAUSTED
-    assert Status(int(p.status)) == Status.NO_PATH_FOUND and int(p.method) == jv.Method.NONE
     # Non-finite input, inside batched code, is a status, not an exception.
     bad = dataclasses.replace(sc, q_initial=np.full(6, np.nan))
     assert Status(int(jplan(robot, cam, bad, CFG).status)) == Status.INVALID
