@@ -12,8 +12,8 @@ leaves). On that batch of dense ``(V, V)`` matrices, the median of ``--repeats``
   its program;
 * ``scipy``: ``scipy.sparse.csgraph.dijkstra`` from every task's start at once, on one
   block-diagonal sparse graph of all tasks (the fastest way to call it on a batch), counting
-  the copy of ``W`` to the host and building the sparse matrix; ``scipy, search only`` leaves
-  both out.
+  the copy of ``W`` to the host and building the sparse matrix; ``scipy, search only`` times
+  the ``dijkstra`` call alone, on the graph built beforehand.
 
 Both must give the same distances (float32 against float64 sums: relative 1e-5) and the same
 goal branch. A host search inside the planner would also cost a round trip between two device
@@ -34,30 +34,31 @@ from scipy.sparse.csgraph import dijkstra
 
 import jaxvis as jv
 from jaxvis.bench.report import write_json
-from jaxvis.bench.timing import environment
+from jaxvis.bench.timing import environment, repeat
 from jaxvis.planning import roadmap
 from jaxvis.planning.ibvs.robot import servo
 from jaxvis.studies import config
 
 
-def _median_s(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
-def scipy_search(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distances and predecessors from each graph's node 0, for a batch ``W`` ``(N, V, V)``
-    (``inf``: no edge), in one ``dijkstra`` call on the block-diagonal graph of the batch."""
+def block_diagonal(W: np.ndarray) -> csr_matrix:
+    """The batch ``W`` ``(N, V, V)`` (``inf``: no edge) as one sparse graph of ``N * V`` nodes."""
     N, V, _ = W.shape
     t, i, j = np.nonzero(np.isfinite(W))
-    G = csr_matrix((W[t, i, j].astype(np.float64), (t * V + i, t * V + j)), shape=(N * V, N * V))
+    return csr_matrix((W[t, i, j].astype(np.float64), (t * V + i, t * V + j)), shape=(N * V, N * V))
+
+
+def scipy_search(W: np.ndarray, G: csr_matrix | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Distances and predecessors from each graph's node 0, for a batch ``W`` ``(N, V, V)``, in
+    one ``dijkstra`` call on the block-diagonal graph of the batch (``G``, built if not given)."""
+    N, V, _ = W.shape
+    G = block_diagonal(W) if G is None else G
     dist, pred, _ = dijkstra(G, directed=True, indices=np.arange(N) * V, min_only=True, return_predecessors=True)
     pred = np.where(pred < 0, -1, pred % V)  # back to node numbers within each graph
     return dist.reshape(N, V), pred.reshape(N, V)
+
+
+def _median_s(call, repeats: int) -> float:
+    return repeat(call, repeats)["median_s"]
 
 
 def main(argv=None) -> int:
@@ -90,8 +91,9 @@ def main(argv=None) -> int:
     compile_s = time.perf_counter() - t0
     jax_s = _median_s(lambda: jax.block_until_ready(search(W)), args.repeats)
     W_host = np.asarray(W)
+    G = block_diagonal(W_host)
     scipy_s = _median_s(lambda: scipy_search(np.asarray(W)), args.repeats)
-    scipy_only_s = _median_s(lambda: scipy_search(W_host), args.repeats)
+    scipy_only_s = _median_s(lambda: scipy_search(W_host, G), args.repeats)
 
     d_jax, p_jax = np.asarray(d_jax, np.float64), np.asarray(p_jax)
     d_sp, _ = scipy_search(W_host)
