@@ -50,6 +50,8 @@ SPREAD_LEVELS = (0.25, 0.5, 1.0, 2.0)
 ROLL_LEVELS = (0.3, 1.0, 10.0)
 #: Shortcut pairs are checked at ``samples // PAIR_DIV`` samples (at least ``edge_samples``).
 PAIR_DIV = 8
+#: The roadmap's candidates include at most this many configurations of the servo path.
+SERVO_CANDIDATES = 32
 
 
 class Completion(NamedTuple):
@@ -356,7 +358,7 @@ def roadmap_graph(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig
     view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
     poses, k_pick, seen = _roadmap_views(cam, scenario, cfg, T_base_obj)
     sols = jax.vmap(lambda T: ik(robot, T, q_ref=q0))(poses)
-    q_servo = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
+    q_servo = _servo_poses(servo_q, steps_used, min(rc.nodes, SERVO_CANDIDATES))
     q_nodes, valid, _, W = _roadmap_edges(robot, cam, view, cfg, q0, direct, k_pick, seen, sols.q, sols.valid, q_servo)
     return q_nodes, valid, W
 
@@ -392,7 +394,7 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
     if rc.branch_waypoints:
         graphs.append(_branch_graph(robot, cam, view, cfg, q0, direct, q_servo_b, sol_q[:M], sol_valid[:M]))
     if rc.roadmap:
-        q_servo_r = _servo_poses(servo_q, steps_used, min(rc.nodes, 32))
+        q_servo_r = _servo_poses(servo_q, steps_used, min(rc.nodes, SERVO_CANDIDATES))
         graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[M:], sol_valid[M:],
                                      q_servo_r))
     # One shortcut and final check for both paths: padded to one length with their last node

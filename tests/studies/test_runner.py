@@ -162,9 +162,7 @@ def test_kill_9_then_resume_on_other_devices(reference, small_toml, jax_cache, t
         assert pq.read_table(out / "results" / f).num_rows == 250
     # ... and was planned on two devices by every stage: the bitwise comparison below covers the
     # completion stages' device-count independence too.
-    methods = set(pq.read_table(out / "results" / done[0], columns=["method"])["method"].to_pylist())
-    for f in done[1:]:
-        methods |= set(pq.read_table(out / "results" / f, columns=["method"])["method"].to_pylist())
+    methods = {m for f in done for m in pq.read_table(out / "results" / f, columns=["method"])["method"].to_pylist()}
     assert {"direct", "waypoints", "branch_waypoints", "roadmap"} <= methods, methods
     before = {f: os.stat(out / "results" / f).st_mtime_ns for f in done}
     r = subprocess.run(_cli(*args, "--cpu-devices", 1, "--resume"), env=jax_cache, capture_output=True, text=True,
