@@ -20,12 +20,15 @@ from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.refine import refine_batch
 from jaxvis.kinematics import robots, se3
 from jaxvis.kinematics.ik import (
+    FreeQ7IKSolution,
     IKSolution,
     NumericIK,
     NumericIKSolution,
     branch_labels,
+    free_q7_grid,
     ik,
     ik_family,
+    ik_free_q7,
     ik_solver,
     prefer_closed_form,
 )
@@ -59,6 +62,7 @@ __all__ = [
     "CameraServoResult",
     "Certificate",
     "DirectResult",
+    "FreeQ7IKSolution",
     "IKSolution",
     "NumericIK",
     "NumericIKSolution",
@@ -89,8 +93,10 @@ __all__ = [
     "devices",
     "evaluate_direct",
     "fk",
+    "free_q7_grid",
     "ik",
     "ik_family",
+    "ik_free_q7",
     "ik_solver",
     "image_margin",
     "interaction_matrix",

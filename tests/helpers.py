@@ -192,9 +192,10 @@ DIRECT_CASE = ([0.0, 0.15, 0.33], -0.5)  # a direct move
 
 
 def np_fk_batch(robot: jv.Robot, qs) -> np.ndarray:
-    """``np_fk`` of many configurations ``(S, n)`` -> ``(S, 4, 4)`` (the same DH products, batched)."""
+    """``np_fk`` of many configurations ``(S, n)`` -> ``(S, 4, 4)`` (the same DH products, batched;
+    a chain one configuration at a time)."""
     qs = np.asarray(qs, dtype=np.float64)
-    if robot.convention != "standard":
+    if robot.convention == "chain":
         return np.stack([np_fk(robot, q) for q in qs])
     d, a = np.asarray(robot.d, np.float64), np.asarray(robot.a, np.float64)
     off = np.asarray(robot.offset, np.float64)
@@ -204,9 +205,14 @@ def np_fk_batch(robot: jv.Robot, qs) -> np.ndarray:
         c, s = np.cos(th), np.sin(th)
         ca, sa = np.cos(alpha), np.sin(alpha)
         A = np.zeros((qs.shape[0], 4, 4))
-        A[:, 0] = np.stack([c, -s * ca, s * sa, a[i] * c], -1)
-        A[:, 1] = np.stack([s, c * ca, -c * sa, a[i] * s], -1)
-        A[:, 2] = [0.0, sa, ca, d[i]]
+        if robot.convention == "modified":  # Rx(alpha) Tx(a) Rz(theta) Tz(d), multiplied out
+            A[:, 0] = np.stack([c, -s, np.zeros_like(c), np.full_like(c, a[i])], -1)
+            A[:, 1] = np.stack([s * ca, c * ca, np.full_like(c, -sa), np.full_like(c, -sa * d[i])], -1)
+            A[:, 2] = np.stack([s * sa, c * sa, np.full_like(c, ca), np.full_like(c, ca * d[i])], -1)
+        else:
+            A[:, 0] = np.stack([c, -s * ca, s * sa, a[i] * c], -1)
+            A[:, 1] = np.stack([s, c * ca, -c * sa, a[i] * s], -1)
+            A[:, 2] = [0.0, sa, ca, d[i]]
         A[:, 3] = [0.0, 0.0, 0.0, 1.0]
         T = T @ A
     return T @ np.asarray(robot.T_tool, np.float64)

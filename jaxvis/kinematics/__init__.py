@@ -5,6 +5,7 @@
 
 from jaxvis.kinematics import ik, robot, robots, se3, urdf
 from jaxvis.kinematics.ik import (
+                                  FreeQ7IKSolution,
                                   IKSolution,
                                   NumericIK,
                                   NumericIKSolution,
@@ -12,11 +13,13 @@ from jaxvis.kinematics.ik import (
                                   check_closed_form,
                                   check_spherical_wrist,
                                   check_supported,
+                                  free_q7_grid,
                                   ik_family,
+                                  ik_free_q7,
                                   ik_solver,
                                   prefer_closed_form,
 )
 from jaxvis.kinematics.robot import Robot, fk, jacobian, within_limits
 
-__all__ = ["IKSolution", "NumericIK", "NumericIKSolution", "Robot", "branch_labels", "check_closed_form", "check_spherical_wrist", "check_supported", "fk", "ik",
-           "ik_family", "ik_solver", "jacobian", "prefer_closed_form", "robot", "robots", "se3", "urdf", "within_limits"]
+__all__ = ["FreeQ7IKSolution", "IKSolution", "NumericIK", "NumericIKSolution", "Robot", "branch_labels", "check_closed_form", "check_spherical_wrist", "check_supported", "fk", "free_q7_grid", "ik",
+           "ik_family", "ik_free_q7", "ik_solver", "jacobian", "prefer_closed_form", "robot", "robots", "se3", "urdf", "within_limits"]

@@ -1,6 +1,9 @@
-"""Closed-form inverse kinematics of 6R arms with a spherical wrist: all 8 branches at once.
+"""Inverse kinematics, every branch at once: closed forms for 6R arms with a spherical wrist
+(below), for Universal Robots' three parallel axes (``_ik_three_parallel``) and for 7-joint arms
+of the Panda's structure at a grid of joint-7 values (``ik_free_q7``); a numeric multi-start
+solver for every other serial arm (``NumericIK``). ``ik_solver`` says which an arm gets.
 
-Supported structure (both catalogue arms): standard DH with ``alpha = (+-90, 0, +-90, +-90,
+Spherical wrist (the CRS A465, the Puma): standard DH with ``alpha = (+-90, 0, +-90, +-90,
 +-90, 0)`` degrees and ``a4 = a5 = a6 = d5 = 0`` (the wrist axes meet in a point); a
 shoulder offset ``d2 + d3`` and a forearm offset ``a3`` are allowed (the Puma has both).
 
@@ -172,8 +175,10 @@ def _into_limits(q, lo, hi):
 
 def ik(robot: Robot, T_base_flange: Array, q_ref: Array | None = None, polish_steps: int = 0) -> IKSolution:
     """All IK branches of a flange pose ``(4, 4)`` (world frame, like ``fk``): the 8 of a closed
-    form where the arm has one (``ik_solver``), else ``NumericIK.branches`` from the numeric
-    multi-start solver (a ``NumericIKSolution``, ``complete = False``; see ``_ik_numeric``).
+    form where the arm has one (``ik_solver``); for the Panda's structure the 8 at each of
+    ``FREE_Q7_VALUES`` values of joint 7 spread through its limits, ``q_ref``'s first where
+    given (``free_q7_grid``, ``ik_free_q7``: 64 branches); else ``NumericIK.branches`` from the numeric multi-start solver (a
+    ``NumericIKSolution``, ``complete = False``; see ``_ik_numeric``).
 
     ``q_ref`` ``(n,)``: where a joint may be shifted by whole turns and still lie in its
     limits, the value nearest ``q_ref`` is returned (default: the wrapped value if it is in
@@ -197,6 +202,8 @@ def ik(robot: Robot, T_base_flange: Array, q_ref: Array | None = None, polish_st
     solver = ik_solver(robot)
     if solver == "numeric":
         return _ik_numeric(robot, T, q_ref, polish_steps, _numeric_cfg(robot))
+    if solver == "free_q7":
+        return ik_free_q7(robot, T, free_q7_grid(robot, q_ref=q_ref), q_ref, polish_steps)
     solve = _ik_three_parallel if solver == "three_parallel" else _ik_spherical
     return solve(robot, T, q_ref, polish_steps)
 
@@ -228,19 +235,20 @@ def _joint_fn(robot: Robot, q_ref, keep):
 def _solution(robot: Robot, T: Array, BJ: tuple, reach: list, polish_steps: int) -> IKSolution:
     """The ``IKSolution`` of per-level joint values ``BJ`` and reach flags (2, 4 or 8 arrays)."""
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    nb = max(len(v) for v in BJ)  # the branch count: 8, or 8 K for the free-q7 solve
     if polish_steps:
-        q0 = jnp.stack([jnp.stack(_expand(v), axis=-1) for v in BJ], axis=-1)
-        rb = jnp.stack(_expand(reach), axis=-1)
+        q0 = jnp.stack([jnp.stack(_expand(v, nb), axis=-1) for v in BJ], axis=-1)
+        rb = jnp.stack(_expand(reach, nb), axis=-1)
         q = _polish(robot, T, q0, polish_steps)
         q = jnp.where(rb[:, None], q, q0)
         inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
-        return IKSolution(tuple(tuple(q[b, j] for b in range(8)) for j in range(6)),
-                          tuple(rb[b] for b in range(8)), tuple(inl[b] for b in range(8)))
+        return IKSolution(tuple(tuple(q[b, j] for b in range(nb)) for j in range(len(BJ))),
+                          tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
     inlim = []
-    for b in range(8):
+    for b in range(nb):
         m = True
         for j, v in enumerate(BJ):
-            qj = v[b // (8 // len(v))]
+            qj = v[b // (nb // len(v))]
             m = m & (qj >= lo[j]) & (qj <= hi[j])
         inlim.append(m)
     return IKSolution(BJ, tuple(reach), tuple(inlim))
@@ -428,6 +436,215 @@ def _ik_three_parallel(robot: Robot, T: Array, q_ref, polish_steps: int) -> IKSo
                 J4.append(joint(th234 - th2 - th3, 3))
     BJ = (tuple(J1), tuple(J2), tuple(J3), tuple(J4), tuple(J5), tuple(J6))
     return _solution(robot, T, BJ, reach, polish_steps)
+
+
+# --------------------------------------------------------------------------- 7 joints, joint 7 swept
+
+#: Values of joint 7 ``ik`` sweeps for the free-q7 closed form (``ik_free_q7``): 8 K = 64
+#: branches. Of poses of configurations drawn uniformly in the Panda's limits, the grid
+#: solves (a branch reaching the pose in the limits) 79.2 % at K = 4, 93.1 % at 8, 98.8 % at
+#: 16 and 99.7 % at 32 (float64, 5000 poses): the rest have in-limit solutions only for q7
+#: between grid values. ``ik_free_q7`` takes any grid.
+FREE_Q7_VALUES = 8
+
+
+def free_q7_grid(robot: Robot, count: int = FREE_Q7_VALUES, q_ref: Array | None = None) -> Array:
+    """``count`` values of joint 7 ``(count,)``: the centres of ``count`` equal cells of its
+    limits; with ``q_ref`` ``(7,)``, its q7 (clipped to the limits) first, then the centres of
+    ``count - 1`` cells (so a caller tracking ``q_ref`` gets the solutions at its own q7)."""
+    lo, hi = robot.qlim[6, 0], robot.qlim[6, 1]
+    dt = jnp.asarray(robot.qlim).dtype
+    cells = count if q_ref is None else count - 1
+    grid = lo + jnp.asarray((np.arange(cells) + 0.5) / max(cells, 1), dt) * (hi - lo)
+    if q_ref is None:
+        return grid
+    first = jnp.clip(jnp.asarray(q_ref, dt)[6], lo, hi)
+    return jnp.concatenate([first[None], grid])
+
+
+class FreeQ7IKSolution(IKSolution):
+    """``ik_free_q7``'s solution: each stored value is an array ``(..., K)`` over the K values
+    of joint 7, and branch ``b = 8 k + 4 elbow + 2 wrist + shoulder`` (``n_branches = 8 K``).
+
+    ``branch_joints[j]``: 1 array for joint 7, 2 (per elbow) for joint 4, 4 (per elbow/wrist)
+    for joints 5 and 6, 8 for joints 1-3; ``branch_reachable``: 4, ``branch_within_limits``: 8.
+    One vectorized solve over the K values, not K unrolled copies: the program is a K-th of the
+    size (it compiles in seconds) and its loops run over ``(..., K)``.
+    """
+
+    __slots__ = ()
+
+    @property
+    def n_branches(self) -> int:
+        return 8 * self.branch_within_limits[0].shape[-1]
+
+    def _flat(self, vals) -> Array:
+        """Per-level ``(..., K)`` arrays -> ``(..., 8 K)``, branch ``8 k + i``."""
+        x = jnp.stack(_expand(vals), axis=-1)
+        return x.reshape(*x.shape[:-2], -1)
+
+    @property
+    def joints(self) -> tuple:
+        return tuple(self._flat(v) for v in self.branch_joints)
+
+    @property
+    def q(self) -> Array:
+        return jnp.stack(self.joints, axis=-1)
+
+    @property
+    def reachable(self) -> Array:
+        return self._flat(self.branch_reachable)
+
+    @property
+    def within_limits(self) -> Array:
+        return self._flat(self.branch_within_limits)
+
+    @property
+    def valid(self) -> Array:
+        reach = _expand(self.branch_reachable)
+        return self._flat([r & w for r, w in zip(reach, self.branch_within_limits)])
+
+
+def _wrist_to_world(v, c5, s5, s5a, c6, s6, axes6):
+    """A vector ``(x, 0, z)`` of frame 5 at q5 = 0 through Rz(-q5), Rx(-alpha5), Rz(-q6) into
+    frame 6, then the world (frame 6's axes): 3 scalars. Not kept: a load is dearer here than
+    the few products (ik_panda at 10^5 poses)."""
+    x, z = v
+    x, y = c5 * x, -s5 * x
+    y, z = s5a * z, -s5a * y
+    x, y = c6 * x + s6 * y, -s6 * x + c6 * y
+    x6, y6, z6 = axes6
+    return tuple(x * x6[i] + y * y6[i] + z * z6[i] for i in range(3))
+
+
+def ik_free_q7(robot: Robot, T_base_flange: Array, q7_values: Array, q_ref: Array | None = None,
+               polish_steps: int = 0) -> FreeQ7IKSolution | IKSolution:
+    """Every IK solution of a 7-joint arm of the Panda's structure with joint 7 held at each of
+    ``q7_values`` ``(K,)`` (K static): ``8 K`` branches, ``b = 8 k + 4 elbow + 2 wrist + shoulder``.
+
+    Structure (``ik_solver`` = ``"free_q7"``; ``check_closed_form`` checks the lengths): modified
+    DH, ``alpha_0 = 0`` and every other alpha +-90 deg, axes 1-3 meeting in the shoulder point
+    (``a_0 = a_1 = a_2 = d_2 = 0``), joint 4 offset from it (``a_3``, ``d_3``) and from the point
+    where axes 5 and 6 meet (``a_4``, ``d_5``; ``d_4 = a_5 = d_6 = 0``); ``a_6``, ``d_7`` free.
+    With q7 fixed the flange gives frame 6, so the wrist point W and axis 6 are known, and:
+
+    * joint 4: ``|W - shoulder|^2 = A + B cos q4 + C sin q4``, two roots (``elbow``);
+    * joint 6: the shoulder's offset along axis 5, a function of q4, fixes ``sin(q6 + psi)``
+      for the shoulder seen in frame 6, two roots (``wrist``);
+    * joint 5: the rotation about axis 5 that carries the shoulder seen in frame 5 onto its
+      place in frame 4;
+    * joints 1-3: the direction of axis 3, ``(sin q2 cos q1, sin q2 sin q1, cos q2)`` up to the
+      alphas' signs, two roots (``shoulder``: the second is ``(q1 + pi, -q2, q3 + pi)``; on the
+      base axis q1 = 0), then q3 from axis x3.
+
+    Each is algebraic (cosines and sines carried, not angles); atan2 only for joint values. The
+    elbow's second root is kept, though the Panda's limits on q4 admit both only near a
+    stretched arm: without it a pose there would miss in-limit solutions. A branch that cannot
+    reach is finite with ``reachable = False``. A redundant arm's solutions form self-motion
+    curves; this solve returns their points at the given q7, every one of them (``complete``
+    for that q7). ``polish_steps`` returns a plain ``IKSolution`` of ``8 K`` branches.
+    """
+    T = jnp.asarray(T_base_flange)
+    dt = T.dtype
+    al = robot.alpha
+    s1a, s2a, s3a, s4a, s5a, s6a = (_trig(al[i])[1] for i in range(1, 7))
+    d, a = robot.d, robot.a
+    keep = keeper(d[0])
+    joint = _joint_fn(robot, q_ref, keep)
+    eps = 64 * jnp.finfo(dt).eps
+    R, p7 = _flange_in_link0(robot, T)
+    X7, Y7, Z7 = (R[0], R[3], R[6]), (R[1], R[4], R[7]), (R[2], R[5], R[8])
+    d3, a3, a4, d5, a6, d7 = d[2], a[3], a[4], d[4], a[6], d[6]
+    # |W - shoulder|^2 = A + B c4 + C s4 (frames 3 -> 5 at q5 = 0)
+    A = a3 * a3 + d3 * d3 + a4 * a4 + d5 * d5
+    B = 2 * (a3 * a4 - (s3a * s4a) * d3 * d5)
+    C = 2 * (s3a * a4 * d3 + s4a * a3 * d5)
+    inv_R = 1.0 / jnp.sqrt(B * B + C * C)
+    q7 = keep(jnp.asarray(q7_values, dt) + 0 * d[0])  # (K,): every value below is (..., K)
+    s7, c7 = sincos(q7 + robot.offset[6])
+    c7, s7 = keep(c7), keep(s7)
+    # Frame 6 = frame 7 Rz(-th7) Rx(-alpha6): its axes from frame 7's, then the wrist point.
+    x6 = tuple(keep(c7 * X7[i] - s7 * Y7[i]) for i in range(3))
+    y6 = tuple(-s6a * Z7[i] for i in range(3))
+    z6 = tuple(keep(s6a * (s7 * X7[i] + c7 * Y7[i])) for i in range(3))
+    W = [p7[i] - a6 * x6[i] - d7 * Z7[i] for i in range(3)]
+    D = (-W[0], -W[1], d[0] - W[2])  # the shoulder (0, 0, d1) seen from W
+    v6 = tuple(keep(dot(e, D)) for e in (x6, y6, z6))  # ... in frame 6
+    K = (dot(D, D) - A) * inv_R
+    reach_4 = jnp.abs(K) <= 1 + eps
+    Kc = keep(jnp.clip(K, -1.0, 1.0))
+    sk = keep(jnp.sqrt(jnp.maximum(1 - Kc * Kc, 0.0)))
+    rho6 = keep(jnp.sqrt(v6[0] * v6[0] + v6[1] * v6[1]))
+    inv6 = 1.0 / jnp.where(rho6 > 0, rho6, 1.0)
+    u6 = (keep(v6[0] * inv6), keep(v6[1] * inv6))
+    v5y = -s5a * v6[2]  # the shoulder in frame 5 (y): Rx(alpha5) Rz(q6) v6, the same for all q6
+    J = [[] for _ in range(7)]
+    J[6].append(q7)
+    reach = []
+    for E in (1.0, -1.0):
+        ske = sk if E > 0 else -sk
+        c4 = keep((B * Kc - C * ske) * inv_R)
+        s4 = keep((C * Kc + B * ske) * inv_R)
+        J[3].append(joint(atan2(s4, c4), 3))
+        # The shoulder in frame 5 at q5 = 0: (gx, 0, gz).
+        gx = keep(-(s3a * d3 * s4 + a3 * c4 + a4))
+        gz = s4a * (s3a * d3 * c4 - a3 * s4) - d5
+        kw = s5a * gz * inv6
+        reach_6 = reach_4 & (jnp.abs(kw) <= 1 + eps) & (rho6 > 0)
+        kc = keep(jnp.clip(kw, -1.0, 1.0))
+        rw = keep(jnp.sqrt(jnp.maximum(1 - kc * kc, 0.0)))
+        for Wr in (1.0, -1.0):
+            r = rw if Wr > 0 else -rw
+            reach.append(reach_6)
+            s6 = keep(kc * u6[0] - r * u6[1])
+            c6 = keep(kc * u6[1] + r * u6[0])
+            J[5].append(joint(atan2(s6, c6), 5))
+            # q5 turns the shoulder's (x, y) in frame 5 onto (gx, 0).
+            v5x = keep(c6 * v6[0] - s6 * v6[1])
+            J[4].append(joint(atan2(-v5y * gx, v5x * gx), 4))
+            n5 = v5x * v5x + v5y * v5y
+            inv5 = jax.lax.rsqrt(jnp.where(n5 > 0, n5, 1.0))
+            sg = jnp.where(gx < 0, -inv5, inv5)
+            c5, s5 = keep(v5x * sg), keep(-v5y * sg)
+            # Axes z3, x3: (s3a s4, s3a c4, 0) and (c4, -s4, 0) in frame 4, through Rx(-alpha4).
+            wrist = (c5, s5, s5a, c6, s6, (x6, y6, z6))
+            z3 = _wrist_to_world((s3a * s4, -s4a * s3a * c4), *wrist)
+            x3 = _wrist_to_world((c4, s4a * s4), *wrist)
+            rho3 = jnp.sqrt(z3[0] * z3[0] + z3[1] * z3[1])
+            axial = ~(rho3 > 0)  # axis 3 on the base axis: q1 is free, take 0
+            inv3 = 1.0 / jnp.where(axial, 1.0, rho3)
+            c2 = -(s1a * s2a) * z3[2]
+            c1 = keep(jnp.where(axial, 1.0, s2a * z3[0] * inv3))
+            s1 = keep(jnp.where(axial, 0.0, s2a * z3[1] * inv3))
+            th1 = keep(atan2(s1, c1))
+            th2 = keep(atan2(rho3, c2))
+            x2 = (c1 * c2, s1 * c2, s1a * rho3)
+            c3 = dot(x2, x3)
+            s3 = s2a * (s1a * s1 * x3[0] - s1a * c1 * x3[1])
+            th3 = keep(atan2(s3, c3))
+            # The second shoulder: (c1, s1, s2) negated, so x2 and z2 are, and (c3, s3) with them.
+            for Sh in (1.0, -1.0):
+                J[0].append(joint(th1 if Sh > 0 else th1 + np.pi, 0))
+                J[1].append(joint(th2 if Sh > 0 else -th2, 1))
+                J[2].append(joint(th3 if Sh > 0 else th3 + np.pi, 2))
+    BJ = tuple(tuple(j) for j in J)
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    inlim = []
+    for b in range(8):
+        m = True
+        for j, v in enumerate(BJ):
+            qj = v[b // (8 // len(v))]
+            m = m & (qj >= lo[j]) & (qj <= hi[j])
+        inlim.append(m)
+    sol = FreeQ7IKSolution(BJ, tuple(reach), tuple(inlim))
+    if not polish_steps:
+        return sol
+    q0, rb = sol.q, sol.reachable
+    q = jnp.where(rb[..., None], _polish(robot, T, q0, polish_steps), q0)
+    inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
+    nb = q.shape[-2]
+    return IKSolution(tuple(tuple(q[b, j] for b in range(nb)) for j in range(7)),
+                      tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
 
 
 # --------------------------------------------------------------------------- numeric multi-start IK
@@ -632,14 +849,17 @@ def _numeric_cfg(robot: Robot) -> NumericIK:
 
 def ik_solver(robot: Robot) -> str:
     """The solver ``ik`` uses for ``robot`` (static, from the structure alone): ``"spherical_wrist"``
-    or ``"three_parallel"`` (closed forms, every branch) or ``"numeric"`` (``NumericIK``: an arm
-    with no closed form here, or ``robot.numeric_ik`` set)."""
+    or ``"three_parallel"`` (closed forms, every branch), ``"free_q7"`` (the Panda's structure:
+    the closed form at ``FREE_Q7_VALUES`` values of joint 7, every branch at each, ``ik_free_q7``)
+    or ``"numeric"`` (``NumericIK``: an arm with no closed form here, or ``robot.numeric_ik`` set)."""
     if robot.numeric_ik is not None:
         return "numeric"
     if _spherical_structure(robot):
         return "spherical_wrist"
     if _three_parallel_structure(robot):
         return "three_parallel"
+    if _free_q7_structure(robot):
+        return "free_q7"
     return "numeric"
 
 
@@ -707,6 +927,13 @@ def _three_parallel_structure(robot: Robot) -> bool:
             and all(_trig(x) == _trig(math.radians(y)) for x, y in zip(al, UR_ALPHA_DEG)))
 
 
+def _free_q7_structure(robot: Robot) -> bool:
+    """Static: modified DH, 7 joints, alpha_0 = 0 and alpha_1..6 = +-90 deg (``ik_free_q7``)."""
+    al = robot.alpha
+    return (robot.convention == "modified" and len(al) == 7 and _trig(al[0]) == (1.0, 0.0)
+            and all(_trig(x)[0] == 0.0 for x in al[1:]))
+
+
 def check_supported(robot: Robot) -> None:
     """Raise ``ValueError`` if ``ik`` cannot solve ``robot`` at all: today every serial revolute
     arm of 1 or more joints is solved, in closed form or numerically (``ik_solver``)."""
@@ -748,6 +975,21 @@ def check_closed_form(robot: Robot, tol: float = 1e-9) -> None:
     if solver == "spherical_wrist":
         return check_spherical_wrist(robot, tol)
     a, d = np.asarray(robot.a), np.asarray(robot.d)
+    if solver == "free_q7":
+        for name, val in (("a[0]", a[0]), ("a[1]", a[1]), ("a[2]", a[2]), ("d[1]", d[1]), ("d[3]", d[3]),
+                          ("a[5]", a[5]), ("d[5]", d[5])):
+            if abs(val) > tol:
+                raise ValueError(
+                    f"robot.{name}: must be 0 for the free-q7 closed form (the Panda's structure: axes 1-3 "
+                    f"meet in a point, axes 5 and 6 in another), got {val:.6g} m; {_NUMERIC_HINT}")
+        # |W - shoulder| must vary with q4: B = C = 0 leaves joint 4 undetermined
+        s3, s4 = _trig(robot.alpha[3])[1], _trig(robot.alpha[4])[1]
+        B = a[3] * a[4] - s3 * s4 * d[2] * d[4]
+        C = s3 * a[4] * d[2] + s4 * a[3] * d[4]
+        if math.hypot(B, C) <= tol:
+            raise ValueError(f"robot.d[2], d[4], a[3], a[4]: the free-q7 closed form needs the elbow (joint 4) "
+                             f"to change the shoulder-wrist distance, these give none; {_NUMERIC_HINT}")
+        return None
     for name, val in (("a[0]", a[0]), ("a[3]", a[3]), ("a[4]", a[4]), ("a[5]", a[5]), ("d[1]", d[1]), ("d[2]", d[2])):
         if abs(val) > tol:
             raise ValueError(
@@ -772,6 +1014,10 @@ def branch_labels(robot: Robot) -> tuple[str, ...]:
     solver = ik_solver(robot)
     if solver == "numeric":
         return tuple(f"solution {b}" for b in range(_numeric_cfg(robot).branches))
+    if solver == "free_q7":
+        # b = 8 k + 4 elbow + 2 wrist + shoulder (ik_free_q7), k the index of joint 7's grid value
+        return tuple(f"q7[{b // 8}]/elbow{'+-'[(b // 4) % 2]}/wrist{'+-'[(b // 2) % 2]}/shoulder{'+-'[b % 2]}"
+                     for b in range(8 * FREE_Q7_VALUES))
     if solver == "three_parallel":
         # b = 4 shoulder + 2 wrist + elbow; each the sign taken for one square root (ik's notes)
         return tuple(f"shoulder{'+-'[b // 4]}/wrist{'+-'[(b // 2) % 2]}/elbow{'+-'[b % 2]}" for b in range(8))

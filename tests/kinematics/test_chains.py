@@ -257,11 +257,12 @@ def test_ik_family_from_the_geometry_and_clear_refusals():
     assert jv.ik_family(bent) == "general"
     T = np.asarray(jv.fk(jv.robots.ur5e(), np.full(6, 0.3)))
     jv.ik(jv.robots.ur5e(), T)  # three parallel axes in UR's DH: solved in closed form
-    # chains and redundant arms: the numeric solver, visibly
+    # chains (their URDFs as read, before prefer_closed_form): the numeric solver, visibly
     for robot in (jv.Robot.from_urdf(DATA / "ur5e.urdf"), jv.Robot.from_urdf(DATA / "crs_a465.urdf"),
-                  jv.robots.panda()):
+                  jv.Robot.from_urdf(DATA / "panda.urdf")):
         assert jv.ik_solver(robot) == "numeric"
     assert jv.ik_solver(jv.robots.ur5e()) == "three_parallel"
+    assert jv.ik_solver(jv.robots.panda()) == "free_q7"  # its maker's modified DH table
     # alpha says spherical wrist but a5 != 0: refused by name, with the way out
     with pytest.raises(ValueError, match=r"robot\.a\[4\]: must be 0 for a spherical wrist.*numeric_ik"):
         jv.ik(bent, T)

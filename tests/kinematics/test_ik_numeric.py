@@ -38,6 +38,10 @@ def _solve_batch(robot, Ts, q_ref=None):
     return tuple(np.asarray(x) for x in out)
 
 
+def _numeric_panda():
+    return dataclasses.replace(jv.robots.panda(), numeric_ik=jv.NumericIK())
+
+
 def _fk_batch(robot, Q):
     return np.asarray(jax.jit(jax.vmap(jax.vmap(lambda q: jv.fk(robot, q))))(jnp.asarray(Q)))
 
@@ -71,10 +75,11 @@ def test_numeric_finds_the_closed_form_branches(name, rng):
                                     pytest.param("ur5e.urdf", marks=pytest.mark.slow)])
 @pytest.mark.slow
 def test_round_trips_on_arms_without_a_closed_form(source, rng):
-    """Panda (modified DH, 7 joints) and URDF chains: nearly every pose drawn in the limits gets
-    solutions, every solution reaches its pose, lies in the limits, and the branches are distinct.
-    A pose beyond the reach (the last) gets finite numbers and no solution."""
-    robot = jv.robots.panda() if source == "panda" else jv.Robot.from_urdf(DATA / source)
+    """Panda (modified DH, 7 joints, the numeric solver forced over its closed form) and URDF
+    chains: nearly every pose drawn in the limits gets solutions, every solution reaches its
+    pose, lies in the limits, and the branches are distinct. A pose beyond the reach (the last)
+    gets finite numbers and no solution."""
+    robot = _numeric_panda() if source == "panda" else jv.Robot.from_urdf(DATA / source)
     assert jv.ik_solver(robot) == "numeric"
     q = _draw(robot, rng, 200)
     Ts = np.stack([np_fk(robot, x) for x in q])
@@ -111,7 +116,7 @@ def test_q_ref_is_the_first_branch_when_it_solves(rng):
 
 @pytest.mark.slow
 def test_float32_solutions(rng):
-    robot = jv.robots.panda()
+    robot = _numeric_panda()
     q = _draw(robot, rng, 100)
     Ts = np.stack([np_fk(robot, x) for x in q]).astype(np.float32)
     Q, V = _solve_batch(robot.astype(jnp.float32), Ts)
