@@ -17,7 +17,8 @@ call (compiling every stage) is reported apart, then ``repeats`` calls are timed
   obvious call for every branch's joints ``(N, 8, 6)``; ik_numeric_ur5e: the numeric
   multi-start IK (``NumericIK`` defaults) forced on the UR5e, its row also giving
   ``branch_recall``, the fraction of the closed form's valid branches it finds; ik_panda: the
-  numeric IK of the 7-joint Panda (no closed form in jaxvis);
+  7-joint Panda's closed form at ``FREE_Q7_VALUES`` = 8 values of joint 7 (``ik_free_q7``, 64
+  branches a pose);
 * evaluation: ``evaluate_direct`` over scenarios x 8 branches x 4 joint schemes x samples;
 * robot / camera servo: ``servo`` / ``servo_camera`` (never converging early) per step;
 * plan: ``plan_batch`` with the default ``PlanConfig``, and ``jit(plan)`` on one scenario.
@@ -57,14 +58,14 @@ UNITS = {
     "evaluation": "samples/s",
     "robot_servo": "scenario-steps/s", "camera_servo": "steps/s", "plan": "plans/s",
 }
-TARGETS = {"visibility": 50e6, "ik": 5e6, "ik_q": 5e6, "ik_ur5e": 5e6, "ik_numeric_ur5e": 5e4, "evaluation": 30e6,
+TARGETS = {"visibility": 50e6, "ik": 5e6, "ik_q": 5e6, "ik_ur5e": 5e6, "ik_numeric_ur5e": 5e4, "ik_panda": 5e5, "evaluation": 30e6,
            "robot_servo": 5e6, "plan": 1e3}
 #: batch per workload (configurations, poses, scenarios, scenarios, scenarios, scenarios), by mode and dtype
 SIZES = {
-    ("full", "float32"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, ik_numeric_ur5e=10**4, ik_panda=10**4, evaluation=1000, robot_servo=10**4, camera_servo=10**4, plan=4096),
-    ("full", "float64"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, ik_numeric_ur5e=10**4, ik_panda=10**4, evaluation=1000, robot_servo=2000, camera_servo=2000, plan=1024),
-    ("quick", "float32"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, ik_numeric_ur5e=2000, ik_panda=2000, evaluation=100, robot_servo=1000, camera_servo=1000, plan=256),
-    ("quick", "float64"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, ik_numeric_ur5e=2000, ik_panda=2000, evaluation=100, robot_servo=500, camera_servo=500, plan=0),
+    ("full", "float32"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, ik_numeric_ur5e=10**4, ik_panda=10**6, evaluation=1000, robot_servo=10**4, camera_servo=10**4, plan=4096),
+    ("full", "float64"): dict(visibility=10**6, visibility_ur5e=10**6, visibility_chain=10**6, visibility_panda=10**6, ik=10**6, ik_ur5e=10**6, ik_q=10**6, ik_numeric_ur5e=10**4, ik_panda=10**6, evaluation=1000, robot_servo=2000, camera_servo=2000, plan=1024),
+    ("quick", "float32"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, ik_numeric_ur5e=2000, ik_panda=10**5, evaluation=100, robot_servo=1000, camera_servo=1000, plan=256),
+    ("quick", "float64"): dict(visibility=10**5, visibility_ur5e=10**5, visibility_chain=10**5, visibility_panda=10**5, ik=10**5, ik_ur5e=10**5, ik_q=10**5, ik_numeric_ur5e=2000, ik_panda=10**5, evaluation=100, robot_servo=500, camera_servo=500, plan=0),
 }
 #: batch sizes of the scaling table; quick: 1 and the main size only (each new size compiles anew)
 SCALING = {"full": (1, 100, 10**4, 10**6), "quick": (1,)}
@@ -128,7 +129,7 @@ def build(name: str, n: int, dtype, mode: str, devices: int = 1):
     if name in ("visibility", "visibility_ur5e", "visibility_chain", "visibility_panda", "ik", "ik_ur5e", "ik_q",
                 "ik_numeric_ur5e", "ik_panda"):
         # numeric IK: poses of configurations within one turn (the seeds' span; UR limits are two)
-        span = (np.maximum(lo, -np.pi), np.minimum(hi, np.pi)) if name in ("ik_numeric_ur5e", "ik_panda") else (lo, hi)
+        span = (np.maximum(lo, -np.pi), np.minimum(hi, np.pi)) if name == "ik_numeric_ur5e" else (lo, hi)
         q = _shard(jnp.asarray(rng.uniform(*span, size=(n, robot.n)), dtype), devices)
         if name.startswith("visibility"):
             T_ee_cam = jnp.eye(4, dtype=dtype).at[0, 3].set(0.05)

@@ -470,9 +470,13 @@ class FreeQ7IKSolution(IKSolution):
     for joints 5 and 6, 8 for joints 1-3; ``branch_reachable``: 4, ``branch_within_limits``: 8.
     One vectorized solve over the K values, not K unrolled copies: the program is a K-th of the
     size (it compiles in seconds) and its loops run over ``(..., K)``.
+
+    ``complete`` is False: every solution at each given q7 is among the branches, but a
+    redundant arm's solutions form curves, which the grid samples.
     """
 
     __slots__ = ()
+    complete = False
 
     @property
     def n_branches(self) -> int:
@@ -541,8 +545,9 @@ def ik_free_q7(robot: Robot, T_base_flange: Array, q7_values: Array, q_ref: Arra
     elbow's second root is kept, though the Panda's limits on q4 admit both only near a
     stretched arm: without it a pose there would miss in-limit solutions. A branch that cannot
     reach is finite with ``reachable = False``. A redundant arm's solutions form self-motion
-    curves; this solve returns their points at the given q7, every one of them (``complete``
-    for that q7). ``polish_steps`` returns a plain ``IKSolution`` of ``8 K`` branches.
+    curves; this solve returns every one of their points at the given q7 (``complete`` is
+    False: the curves between are not). ``polish_steps`` returns a plain ``IKSolution`` layout
+    of ``8 K`` branches (still ``complete = False``).
     """
     T = jnp.asarray(T_base_flange)
     dt = T.dtype
@@ -643,8 +648,15 @@ def ik_free_q7(robot: Robot, T_base_flange: Array, q7_values: Array, q_ref: Arra
     q = jnp.where(rb[..., None], _polish(robot, T, q0, polish_steps), q0)
     inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
     nb = q.shape[-2]
-    return IKSolution(tuple(tuple(q[b, j] for b in range(nb)) for j in range(7)),
-                      tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
+    return _SampledIKSolution(tuple(tuple(q[b, j] for b in range(nb)) for j in range(7)),
+                              tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
+
+
+class _SampledIKSolution(IKSolution):
+    """A polished ``ik_free_q7`` solution, one array per branch: sampled q7, ``complete`` False."""
+
+    __slots__ = ()
+    complete = False
 
 
 # --------------------------------------------------------------------------- numeric multi-start IK
@@ -823,17 +835,20 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
 
 
 def prefer_closed_form(robot: Robot) -> Robot:
-    """``robot`` as a standard DH table that a closed form solves, if one does (host call):
-    a URDF chain of a spherical-wrist or Universal Robots arm (``Robot.as_dh``, trying the free
-    signs of the common normals of intersecting axes), checked for the closed form's lengths too;
-    otherwise ``robot`` unchanged (the numeric IK). The FK is the same either way (to the snap
+    """``robot`` as a DH table that a closed form solves, if one does (host call): a URDF chain
+    of a spherical-wrist or Universal Robots arm (``Robot.as_dh``, trying the free signs of the
+    common normals of intersecting axes), or of a 7-joint arm of the Panda's structure (the same,
+    as modified DH), checked for the closed form's lengths too; otherwise ``robot`` unchanged
+    (the numeric IK). The FK is the same either way (to the snap
     of ``as_dh``). A robot with ``numeric_ik`` set is left as it is."""
-    if robot.numeric_ik is not None or (robot.convention == "standard" and ik_solver(robot) != "numeric"):
+    if robot.numeric_ik is not None or (robot.convention != "chain" and ik_solver(robot) != "numeric"):
         return robot
-    if robot.n != 6 or ik_family(robot) not in ("spherical_wrist", "three_parallel"):
+    if (robot.n, ik_family(robot)) not in ((6, "spherical_wrist"), (6, "three_parallel"), (7, "redundant")):
         return robot
     for mask in range(2 ** robot.n):  # each joint's normal sign (only intersecting axes' matter)
         dh = robot.as_dh(flip=tuple(i for i in range(robot.n) if mask >> i & 1))
+        if robot.n == 7:
+            dh = _as_modified(dh)
         if ik_solver(dh) != "numeric":
             try:
                 check_closed_form(dh)
@@ -841,6 +856,23 @@ def prefer_closed_form(robot: Robot) -> Robot:
                 continue
             return dh
     return robot
+
+
+def _as_modified(dh: Robot) -> Robot:
+    """A standard DH table as the modified one with the same FK (host call). ``Tx(a) Rx(alpha)``
+    commute, so ``prod Rz Tz Tx(a_i) Rx(alpha_i)`` regroups as ``prod Rx(alpha_{i-1}) Tx(a_{i-1})
+    Rz Tz``: row i takes row i-1's alpha and a (row 1: 0), the last ``Tx(a_n) Rx(alpha_n)`` goes
+    into ``T_tool``."""
+    a = np.asarray(dh.a, float)
+    alpha = np.asarray(dh.alpha, float)
+    c, s = math.cos(alpha[-1]), math.sin(alpha[-1])
+    tail = np.array([[1.0, 0, 0, a[-1]], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
+    mdh = Robot.from_dh(np.asarray(dh.d, float), np.r_[0.0, a[:-1]], np.r_[0.0, alpha[:-1]],
+                        offset=np.asarray(dh.offset, float), qlim=np.asarray(dh.qlim, float),
+                        qd_max=np.asarray(dh.qd_max, float), qdd_max=np.asarray(dh.qdd_max, float),
+                        T_base=np.asarray(dh.T_base, float), T_tool=tail @ np.asarray(dh.T_tool, float),
+                        name=dh.name, dtype=dh.dtype, convention="modified")
+    return dataclasses.replace(mdh, numeric_ik=dh.numeric_ik)
 
 
 def _numeric_cfg(robot: Robot) -> NumericIK:

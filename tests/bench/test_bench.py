@@ -114,11 +114,11 @@ def test_a_real_workload_row_counts_its_work():
 @pytest.mark.slow
 def test_the_numeric_ik_rows():
     """The numeric IK forced on the UR5e reports how many closed-form branches it finds; the
-    Panda's row runs the numeric solver (no closed form)."""
+    Panda's row runs its closed form at 8 values of q7 (64 branches)."""
     r = workloads.run_jitted("ik_numeric_ur5e", 32, jnp.float32, "quick", 1)
     assert r["unit"] == "poses/s" and r["rate"] > 0 and 0.95 <= r["branch_recall"] <= 1.0
     fn, args, _ = workloads.build("ik_panda", 4, jnp.float32, "quick")
-    assert args[0].n == 7 and jv.ik_solver(args[0]) == "numeric"
+    assert args[0].n == 7 and jv.ik_solver(args[0]) == "free_q7" and fn(*args).q.shape == (4, 64, 7)
 
 
 @pytest.mark.slow

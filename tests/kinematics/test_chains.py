@@ -327,7 +327,8 @@ def test_as_dh_is_the_same_arm(source, rng):
 def test_urdf_arms_get_their_closed_form(rng):
     """A URDF of a UR arm or a spherical wrist is solved in closed form once converted
     (``prefer_closed_form``, which also picks the common normals' signs a closed form needs);
-    the Panda's stays a chain with the numeric IK."""
+    the Panda's becomes modified DH (``test_ik_free_q7`` solves it); an arm with no closed form
+    stays as it is."""
     for name, solver in (("ur5e", "three_parallel"), ("ur10e", "three_parallel"), ("crs_a465", "spherical_wrist")):
         chain = jv.Robot.from_urdf(DATA / f"{name}.urdf")
         assert jv.ik_solver(chain) == "numeric"
@@ -342,6 +343,8 @@ def test_urdf_arms_get_their_closed_form(rng):
             for b in np.nonzero(np.asarray(sol.reachable))[0]:
                 assert np.abs(np_fk(chain, Q[b]) - T).max() < 1e-9
     panda = jv.Robot.from_urdf(DATA / "panda.urdf")
-    assert jv.prefer_closed_form(panda) is panda
+    assert jv.ik_solver(jv.prefer_closed_form(panda)) == "free_q7"
+    two = jv.Robot.from_dh(d=[0.3, 0.0], a=[0.4, 0.3], alpha=[np.pi / 2, 0.0]).as_chain()
+    assert jv.prefer_closed_form(two) is two
     ur = jv.robots.ur5e()
     assert jv.prefer_closed_form(ur) is ur

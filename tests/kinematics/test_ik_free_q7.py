@@ -5,6 +5,7 @@ its branches, float32, the grid, a pose out of reach, the singular shoulder, and
 from __future__ import annotations
 
 import dataclasses
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -13,6 +14,8 @@ import pytest
 from helpers import np_fk, np_fk_batch
 
 import jaxvis as jv
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 
 
 def _wrap(x):
@@ -101,7 +104,7 @@ def test_default_grid_float32_and_labels(rng):
     assert V.any(1).mean() > 0.85  # 93 % measured (float64, FREE_Q7_VALUES' notes)
     err = _pose_err(robot, Q.astype(np.float64), Ts.astype(np.float64))
     assert np.median(err[V]) < 2e-6 and err[V].max() < 1e-3
-    assert jv.ik(robot, Ts[0].astype(np.float64)).complete
+    assert not jv.ik(robot, Ts[0].astype(np.float64)).complete  # the q7 curves are sampled
 
 
 @pytest.mark.slow  # compiles its own programs (10-20 s)
@@ -133,3 +136,20 @@ def test_a_bent_panda_is_refused_by_name_and_other_seven_joint_arms_go_numeric()
     assert jv.ik_solver(std) == "numeric"
     al = np.array([0, -90, 90, 90, -90, 60, 90]) * np.pi / 180
     assert jv.ik_solver(jv.robots.panda(alpha=al)) == "numeric"
+
+
+@pytest.mark.slow  # compiles its own solve (~7 s)
+def test_the_panda_urdf_gets_the_closed_form(rng):
+    """The Panda read from a URDF is a chain (the numeric IK); ``prefer_closed_form`` finds its
+    modified DH table (other signs and offsets than the maker's), with the same FK, and the
+    closed form solves it."""
+    chain = jv.Robot.from_urdf(DATA / "panda.urdf")
+    assert jv.ik_solver(chain) == "numeric"
+    robot = jv.prefer_closed_form(chain)
+    assert jv.ik_solver(robot) == "free_q7" and robot.convention == "modified"
+    q = _draw(robot, rng, 200)
+    Ts = np_fk_batch(robot, q)
+    np.testing.assert_allclose(Ts, np.stack([np_fk(chain, x) for x in q]), atol=1e-12)
+    Q, R, V = _solve(robot, Ts, q[:, 6:])
+    assert _pose_err(robot, Q, Ts)[R].max() < 1e-10
+    assert (np.abs(_wrap(Q - q[:, None])).max(-1).min(-1) < 1e-8).all()

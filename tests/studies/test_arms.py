@@ -1,6 +1,6 @@
 """Studies of other arms end to end (``studies.runner`` with ``[robot]``): a Universal Robots
-arm with its closed form, and a Panda read from a URDF (the numeric IK, the null-space limit
-task)."""
+arm with its closed form, and a Panda read from a URDF (its modified DH found by
+``prefer_closed_form``: the free-q7 closed form, 64 branches; the null-space limit task)."""
 
 from __future__ import annotations
 
@@ -22,8 +22,9 @@ PANDA_URDF = str(pathlib.Path(__file__).resolve().parents[1] / "data" / "panda.u
 
 @pytest.mark.parametrize("arm, n", [({"model": "ur5e"}, 192), ({"urdf": PANDA_URDF}, 96)], ids=["ur5e", "panda_urdf"])
 def test_another_arms_study_resumes_and_is_bitwise_the_same_across_chunks(arm, n, tmp_path, monkeypatch):
-    """A Universal Robots arm (its own closed-form IK) and a Panda read from a URDF (a chain, the
-    numeric IK, the null-space joint-limit task) through the whole pipeline: a real mix of
+    """A Universal Robots arm (its own closed-form IK) and a Panda read from a URDF (a chain
+    turned into its modified DH table, the free-q7 closed form at 8 values of q7, the
+    null-space joint-limit task) through the whole pipeline: a real mix of
     outcomes, the same rows in one chunk or two (each generated and planned in its own fixed-shape
     blocks), and after an interrupted run."""
     cfg = {**STUDY_SMALL, "robot": arm}
