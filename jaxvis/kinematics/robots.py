@@ -1,9 +1,9 @@
 """Catalogue of arms, with the source of every number.
 
-The CRS A465 and the Puma 560 are 6R with a spherical wrist (``jaxvis.ik`` solves them in closed
-form); the Universal Robots e-Series arms have three parallel axes instead, and the Franka Panda
-has 7 joints (modified DH): their FK, Jacobians, visibility and servo work like the others', their
-IK families are ``jaxvis.kinematics.ik.ik_family``'s to name.
+The CRS A465 and the Puma 560 are 6R with a spherical wrist, the Universal Robots e-Series arms
+have three parallel axes instead, and the Franka Panda has 7 joints (modified DH): ``jaxvis.ik``
+solves each in closed form (the Panda's with joint 7 swept over a grid, ``ik_free_q7``), and
+``jaxvis.ik_solver`` names the solver an arm gets.
 """
 
 from __future__ import annotations
