@@ -58,7 +58,7 @@ def test_config_takes_a_urdf_arm(tmp_path):
     assert len(r["robot"]["urdf_sha256"]) == 64 and "model" not in r["robot"]
     assert studyconfig.digest(studyconfig.resolve(json.loads(json.dumps(r)))) == studyconfig.digest(r)  # idempotent
     robot = studyconfig.build(r).robot
-    assert robot.n == 7 and robot.convention == "chain" and jv.ik_solver(robot) == "numeric"
+    assert robot.n == 7 and robot.convention == "modified" and jv.ik_solver(robot) == "free_q7"  # prefer_closed_form
     np.testing.assert_allclose(np.asarray(jv.fk(robot, np.zeros(7)), float),
                                np.asarray(jv.fk(jv.Robot.from_urdf(tmp_path / "arms" / "mine.urdf"), np.zeros(7))),
                                atol=1e-6)
