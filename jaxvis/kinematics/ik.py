@@ -177,8 +177,9 @@ def ik(robot: Robot, T_base_flange: Array, q_ref: Array | None = None, polish_st
     """All IK branches of a flange pose ``(4, 4)`` (world frame, like ``fk``): the 8 of a closed
     form where the arm has one (``ik_solver``); for the Panda's structure the 8 at each of
     ``FREE_Q7_VALUES`` values of joint 7 spread through its limits, ``q_ref``'s first where
-    given (``free_q7_grid``, ``ik_free_q7``: 64 branches); else ``NumericIK.branches`` from the numeric multi-start solver (a
-    ``NumericIKSolution``, ``complete = False``; see ``_ik_numeric``).
+    given (``free_q7_grid``, ``ik_free_q7``: 64 branches); else ``NumericIK.branches`` from
+    the numeric multi-start solver (a ``NumericIKSolution``, ``complete = False``; see
+    ``_ik_numeric``).
 
     ``q_ref`` ``(n,)``: where a joint may be shifted by whole turns and still lie in its
     limits, the value nearest ``q_ref`` is returned (default: the wrapped value if it is in
@@ -235,20 +236,19 @@ def _joint_fn(robot: Robot, q_ref, keep):
 def _solution(robot: Robot, T: Array, BJ: tuple, reach: list, polish_steps: int) -> IKSolution:
     """The ``IKSolution`` of per-level joint values ``BJ`` and reach flags (2, 4 or 8 arrays)."""
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    nb = max(len(v) for v in BJ)  # the branch count: 8, or 8 K for the free-q7 solve
     if polish_steps:
-        q0 = jnp.stack([jnp.stack(_expand(v, nb), axis=-1) for v in BJ], axis=-1)
-        rb = jnp.stack(_expand(reach, nb), axis=-1)
+        q0 = jnp.stack([jnp.stack(_expand(v), axis=-1) for v in BJ], axis=-1)
+        rb = jnp.stack(_expand(reach), axis=-1)
         q = _polish(robot, T, q0, polish_steps)
         q = jnp.where(rb[:, None], q, q0)
         inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
-        return IKSolution(tuple(tuple(q[b, j] for b in range(nb)) for j in range(len(BJ))),
-                          tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
+        return IKSolution(tuple(tuple(q[b, j] for b in range(8)) for j in range(6)),
+                          tuple(rb[b] for b in range(8)), tuple(inl[b] for b in range(8)))
     inlim = []
-    for b in range(nb):
+    for b in range(8):
         m = True
         for j, v in enumerate(BJ):
-            qj = v[b // (nb // len(v))]
+            qj = v[b // (8 // len(v))]
             m = m & (qj >= lo[j]) & (qj <= hi[j])
         inlim.append(m)
     return IKSolution(BJ, tuple(reach), tuple(inlim))
@@ -565,7 +565,7 @@ def ik_free_q7(robot: Robot, T_base_flange: Array, q7_values: Array, q_ref: Arra
     B = 2 * (a3 * a4 - (s3a * s4a) * d3 * d5)
     C = 2 * (s3a * a4 * d3 + s4a * a3 * d5)
     inv_R = 1.0 / jnp.sqrt(B * B + C * C)
-    q7 = keep(jnp.asarray(q7_values, dt) + 0 * d[0])  # (K,): every value below is (..., K)
+    q7 = keep(jnp.asarray(q7_values, dt))  # (K,), as given (joint 7 of its branches); the rest is (..., K)
     s7, c7 = sincos(q7 + robot.offset[6])
     c7, s7 = keep(c7), keep(s7)
     # Frame 6 = frame 7 Rz(-th7) Rx(-alpha6): its axes from frame 7's, then the wrist point.
