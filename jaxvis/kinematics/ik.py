@@ -244,6 +244,11 @@ def _solution(robot: Robot, T: Array, BJ: tuple, reach: list, polish_steps: int)
         inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
         return IKSolution(tuple(tuple(q[b, j] for b in range(8)) for j in range(6)),
                           tuple(rb[b] for b in range(8)), tuple(inl[b] for b in range(8)))
+    return IKSolution(BJ, tuple(reach), _in_limits(BJ, lo, hi))
+
+
+def _in_limits(BJ: tuple, lo, hi) -> tuple:
+    """The 8 branches' within-limits masks of per-level joint values ``BJ`` (1, 2, 4 or 8 a joint)."""
     inlim = []
     for b in range(8):
         m = True
@@ -251,7 +256,7 @@ def _solution(robot: Robot, T: Array, BJ: tuple, reach: list, polish_steps: int)
             qj = v[b // (8 // len(v))]
             m = m & (qj >= lo[j]) & (qj <= hi[j])
         inlim.append(m)
-    return IKSolution(BJ, tuple(reach), tuple(inlim))
+    return tuple(inlim)
 
 
 def _ik_spherical(robot: Robot, T: Array, q_ref, polish_steps: int) -> IKSolution:
@@ -634,14 +639,7 @@ def ik_free_q7(robot: Robot, T_base_flange: Array, q7_values: Array, q_ref: Arra
                 J[2].append(joint(th3 if Sh > 0 else th3 + np.pi, 2))
     BJ = tuple(tuple(j) for j in J)
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    inlim = []
-    for b in range(8):
-        m = True
-        for j, v in enumerate(BJ):
-            qj = v[b // (8 // len(v))]
-            m = m & (qj >= lo[j]) & (qj <= hi[j])
-        inlim.append(m)
-    sol = FreeQ7IKSolution(BJ, tuple(reach), tuple(inlim))
+    sol = FreeQ7IKSolution(BJ, tuple(reach), _in_limits(BJ, lo, hi))
     if not polish_steps:
         return sol
     q0, rb = sol.q, sol.reachable
