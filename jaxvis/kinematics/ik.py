@@ -239,12 +239,19 @@ def _solution(robot: Robot, T: Array, BJ: tuple, reach: list, polish_steps: int)
     if polish_steps:
         q0 = jnp.stack([jnp.stack(_expand(v), axis=-1) for v in BJ], axis=-1)
         rb = jnp.stack(_expand(reach), axis=-1)
-        q = _polish(robot, T, q0, polish_steps)
-        q = jnp.where(rb[:, None], q, q0)
-        inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
-        return IKSolution(tuple(tuple(q[b, j] for b in range(8)) for j in range(6)),
-                          tuple(rb[b] for b in range(8)), tuple(inl[b] for b in range(8)))
+        return _polished(robot, T, q0, rb, polish_steps, IKSolution)
     return IKSolution(BJ, tuple(reach), _in_limits(BJ, lo, hi))
+
+
+def _polished(robot: Robot, T: Array, q0: Array, rb: Array, steps: int, cls) -> IKSolution:
+    """``cls`` of the branches ``q0`` ``(B, n)`` after ``steps`` damped Newton steps on the
+    reachable ones (``rb`` ``(B,)``), one array per branch and joint."""
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    q = jnp.where(rb[:, None], _polish(robot, T, q0, steps), q0)
+    inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
+    nb = q.shape[0]
+    return cls(tuple(tuple(q[b, j] for b in range(nb)) for j in range(robot.n)),
+               tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
 
 
 def _in_limits(BJ: tuple, lo, hi) -> tuple:
@@ -642,12 +649,7 @@ def ik_free_q7(robot: Robot, T_base_flange: Array, q7_values: Array, q_ref: Arra
     sol = FreeQ7IKSolution(BJ, tuple(reach), _in_limits(BJ, lo, hi))
     if not polish_steps:
         return sol
-    q0, rb = sol.q, sol.reachable
-    q = jnp.where(rb[..., None], _polish(robot, T, q0, polish_steps), q0)
-    inl = jnp.all((q >= lo) & (q <= hi), axis=-1)
-    nb = q.shape[-2]
-    return _SampledIKSolution(tuple(tuple(q[b, j] for b in range(nb)) for j in range(7)),
-                              tuple(rb[b] for b in range(nb)), tuple(inl[b] for b in range(nb)))
+    return _polished(robot, T, sol.q, sol.reachable, polish_steps, _SampledIKSolution)
 
 
 class _SampledIKSolution(IKSolution):
