@@ -1,6 +1,7 @@
 """``jaxvis plan``: one scenario planned, optionally refined and certified, printed as tables,
-with an optional JSON record and a figure of the image trajectories (the plan as planned and,
-with ``refine``, as refined)."""
+with an optional JSON record, a still figure of the final plan (the arm, its camera and the
+target in 3D beside the image), an animation of its executed motion, and the image
+trajectories alone (the plan as planned and, with ``refine``, as refined)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,11 @@ from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.pool import built_once
 from jaxvis.batch.refine import refine_batch
 from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_config, scenario
-from jaxvis.paper import figures
+from jaxvis.figures import animation, image
+from jaxvis.figures import image as figures
+from jaxvis.figures.animation import write_animation
+from jaxvis.figures.plan import write_plan_figure
+from jaxvis.figures.trajectory import trajectory
 from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
 from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
 from jaxvis.studies.runner import COMPUTE_BLOCK
@@ -29,18 +34,44 @@ def add(sub) -> None:
     add_scenario_options(pl)
     add_refine_options(pl)
     pl.add_argument("--json", default=None, help="write the plan (and refinement, certificates) as JSON here")
-    pl.add_argument("--figure", default=None, help="write the image trajectories (PNG) here")
+    pl.add_argument("--figure", default=None, help="write a still figure of the final plan here (PNG, PDF or SVG): "
+                    "the arm, the camera's frustum and the target in 3D beside the camera's image")
+    pl.add_argument("--animate", default=None, help="write an animation of the final plan's executed motion here "
+                    "(.gif; .mp4 where ffmpeg is installed)")
+    pl.add_argument("--speed", type=float, default=1.0, help="playback speed of --animate against real time "
+                    "(default 1: one animation frame per camera frame; 0.25: four times slower)")
+    pl.add_argument("--max-frames", type=int, default=animation.MAX_FRAMES,
+                    help=f"frame budget of --animate: a longer motion is sampled more coarsely (default {animation.MAX_FRAMES})")
+    pl.add_argument("--image-figure", default=None, help="write the image trajectories alone (PNG) here: the plan "
+                    "as planned and, with --refine, as refined")
     pl.set_defaults(func=main)
+
+
+def check_outputs(args) -> None:
+    """Host edge, before any planning: the output files can be written as asked."""
+    for flag, path in (("--figure", args.figure), ("--image-figure", args.image_figure)):
+        if path:
+            image.check_figure_path(path, flag)
+    if args.animate:
+        animation.check_path(args.animate, "--animate")
+    elif args.speed != 1.0 or args.max_frames != animation.MAX_FRAMES:
+        raise ValueError("--speed and --max-frames set how to animate: add --animate FILE.gif")
+    if not (np.isfinite(args.speed) and args.speed > 0):
+        raise ValueError(f"--speed: need a playback factor > 0, got {args.speed}")
+    if args.max_frames < 2:
+        raise ValueError(f"--max-frames: need at least 2, got {args.max_frames}")
 
 
 def main(args) -> int:
     refine = refine_config(args)
+    check_outputs(args)
     robot, cam, sc, cfg, what = scenario(args)
     # A study's task runs through the study's own programs and block, so the plan printed is
     # its row in the study, bitwise.
     chunk = COMPUTE_BLOCK if args.study else None
     run(robot, cam, sc, cfg, what, refine=refine, certify=args.certify, json_path=args.json, figure=args.figure,
-        chunk=chunk)
+        chunk=chunk, animate=args.animate, speed=args.speed, max_frames=args.max_frames,
+        image_figure=args.image_figure)
     return 0
 
 
@@ -147,7 +178,8 @@ class _Batched:
 
 
 def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None, certify: bool = False,
-        json_path=None, figure=None, chunk: int | None = None) -> dict:
+        json_path=None, figure=None, chunk: int | None = None, animate=None, speed: float = 1.0,
+        max_frames: int = animation.MAX_FRAMES, image_figure=None) -> dict:
     """Plan ``scenario``; ``refine``: a ``RefineConfig`` to refine with; ``certify``: certify the
     final plan's segments. ``chunk``: run through ``plan_batch`` / ``refine_batch`` /
     ``certify_batch`` in blocks of ``chunk`` (a study's task: the study's results bitwise); default
@@ -184,9 +216,25 @@ def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None
         for k in range(n_seg):
             print(f"  segment {k}: {'certified' if c['segments'][k] else 'not certified'}, certified lower bound "
                   f"{c['lower_bound_px'][k]:.1f} px, least sampled margin {c['sampled_min_margin_px'][k]:.1f} px")
-    if figure:
-        out["figure"] = str(write_figure(robot, cam, scenario, cfg, out, figure))
-        print(f"\nfigure: {out['figure']}")
+    if figure or animate:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        name = "refined" if final is not p else "planned"
+        tr = trajectory(robot, cam, scenario, final, cfg)
+        if figure:
+            out["figure"] = str(write_plan_figure(figure, robot, cam, scenario, final, cfg, trajectory_=tr, title=what))
+            print(f"\nfigure ({name} plan): {out['figure']}")
+        if animate:
+            film = write_animation(animate, robot, cam, scenario, final, cfg, speed=speed, max_frames=max_frames,
+                                   title=what)
+            out["animation"] = {"path": str(film["path"]), "frames": film["frames"], "bytes": film["bytes"],
+                                "played_at": film["played_at"]}
+            print(f"animation ({name} plan): {film['path']}, {film['frames']} frames, {film['bytes'] / 1e6:.2f} MB, "
+                  f"{film['duration_s']:.1f} s played at {film['played_at']:.3g}x real time")
+    if image_figure:
+        out["image_figure"] = str(write_figure(robot, cam, scenario, cfg, out, image_figure))
+        print(f"image trajectories: {out['image_figure']}")
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(out, indent=1) + "\n")

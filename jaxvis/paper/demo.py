@@ -9,8 +9,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from jaxvis.figures import image as figures
 from jaxvis.paper import claims as paper
-from jaxvis.paper import figures, setup
+from jaxvis.paper import setup
 
 
 def _branch_table(rep: dict) -> str:

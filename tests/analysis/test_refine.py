@@ -11,7 +11,7 @@ import pytest
 
 import jaxvis as jv
 from jaxvis import Plan, RefineConfig, Refined, Status, plan_batch, refine_batch
-from jaxvis.paper import figures
+from jaxvis.figures import image as figures
 from jaxvis.planning.status import failing_waypoints
 
 pytestmark = pytest.mark.slow  # end to end: the full suite's, not the quick tier's

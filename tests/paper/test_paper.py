@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import jaxvis as jv
+from jaxvis.figures import image as figures
 from jaxvis.paper import claims as paper
-from jaxvis.paper import figures, setup
+from jaxvis.paper import setup
 from jaxvis.paper.demo import run as run_demo
 
 
