@@ -3,14 +3,14 @@
 Pure JAX functions for one instance (one configuration, one path, one camera); batch them
 with ``jax.vmap``, or with the ``*_batch`` host edges. The subpackages are the pipeline, each
 importing only the ones before it: ``kinematics`` -> ``vision`` -> ``motion`` -> ``planning``
--> ``analysis`` -> ``batch`` -> ``paper`` -> ``studies`` -> ``bench`` -> ``cli``. This module
+-> ``analysis`` -> ``batch`` -> ``figures`` -> ``paper`` -> ``studies`` -> ``bench`` -> ``cli``. This module
 only re-exports the public names from their homes.
 """
 
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
-from jaxvis import analysis, batch, kinematics, motion, paper, planning, studies, vision
+from jaxvis import analysis, batch, figures, kinematics, motion, paper, planning, studies, vision
 from jaxvis.analysis.certify import Certificate, certify_plan, certify_segment
 from jaxvis.analysis.refine import RefineConfig, Refined, refine_plan
 from jaxvis.analysis.sensitivity import Sigmas
@@ -101,6 +101,7 @@ __all__ = [
     "certify_segment",
     "devices",
     "evaluate_direct",
+    "figures",
     "fk",
     "free_q7_grid",
     "ik",

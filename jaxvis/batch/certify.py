@@ -8,6 +8,7 @@ import jax
 import numpy as np
 
 from jaxvis.analysis.certify import Certificate, certify_plan
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.pool import Pool, built_once, local_devices, prepare
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.problem import PlanConfig
@@ -20,7 +21,8 @@ def _batch_fn(robot, cam, cfg, segments, budget, split):
         def one(robot, cam, sc, cfg, plan):  # the argument order of pool.Pool's calls
             return certify_plan(robot, cam, sc, plan, cfg, budget, split, segments)
 
-        return jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, 0)))
+        return Program(f"certify_batch(segments={segments}, budget={budget}, split={split})",
+                       jax.vmap(one, in_axes=(None, None, 0, None, 0)))
 
     return built_once(("certify", jax.tree_util.tree_structure((robot, cam, cfg)), segments, budget, split), build)
 

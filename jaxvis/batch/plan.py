@@ -15,6 +15,7 @@ import dataclasses
 import jax
 import numpy as np
 
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.pool import BLOCK, Pool, built_once, concat, local_devices, pad, prepare, take
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import evaluate_direct
@@ -55,11 +56,11 @@ def _build_stage_fns():
         # The servo is not run: a plan from the direct stage (or a failure status).
         return assemble(robot, cam, sc, cfg, direct, WaypointStage.not_run(sc, cfg))
 
-    direct_fn = jax.jit(jax.vmap(lambda r, c, sc, cfg, _: evaluate_direct(r, c, sc, cfg),
-                                 in_axes=(None, None, 0, None, None)))
-    full_fn = jax.jit(jax.vmap(full, in_axes=(None, None, 0, None, 0, None)))
-    direct_plan_fn = jax.jit(jax.vmap(direct_only, in_axes=(None, None, 0, None, 0, None)))
-    completion_fn = jax.jit(jax.vmap(completion, in_axes=(None, None, 0, None, 0, 0, 0, 0, None)))
+    direct_fn = Program("plan_batch.direct", jax.vmap(lambda r, c, sc, cfg, _: evaluate_direct(r, c, sc, cfg),
+                                                      in_axes=(None, None, 0, None, None)))
+    full_fn = Program("plan_batch.full", jax.vmap(full, in_axes=(None, None, 0, None, 0, None)))
+    direct_plan_fn = Program("plan_batch.direct_plan", jax.vmap(direct_only, in_axes=(None, None, 0, None, 0, None)))
+    completion_fn = Program("plan_batch.completion", jax.vmap(completion, in_axes=(None, None, 0, None, 0, 0, 0, 0, None)))
     return direct_fn, full_fn, direct_plan_fn, completion_fn
 
 

@@ -6,6 +6,7 @@ import jax
 import numpy as np
 
 from jaxvis.analysis.refine import RefineConfig, Refined, refine_plan
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.pool import Pool, built_once, concat, local_devices, prepare
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.planner import Plan
@@ -20,7 +21,7 @@ def _one(robot, cam, sc, cfg, plan, rcfg):  # the argument order of pool.Pool's 
 
 def _batch_fn(robot, cam, cfg, rcfg):
     return built_once(("refine", jax.tree_util.tree_structure((robot, cam, cfg, rcfg))),
-                      lambda: jax.jit(jax.vmap(_one, in_axes=(None, None, 0, None, 0, None))))
+                      lambda: Program("refine_batch", jax.vmap(_one, in_axes=(None, None, 0, None, 0, None))))
 
 
 def refine_batch(robot: Robot, cam: Camera, scenarios: Scenario, plans: Plan, cfg: PlanConfig,

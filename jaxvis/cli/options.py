@@ -28,17 +28,15 @@ def scenario(args):
     import jax
 
     import jaxvis as jv
-    from jaxvis.studies import config as studyconfig
     from jaxvis.studies.results import read_manifest
+    from jaxvis.studies.runner import study_tasks
 
     if args.study:
         m = read_manifest(args.study)
         if args.id is None or not 0 <= args.id < m["n"]:
             raise ValueError(f"--id: give a scenario id in [0, {m['n']}) of the study in {args.study}")
-        models = studyconfig.build(m["config"])
-        robot, cam, cfg = models.robot, models.camera, models.plan
-        sc = jv.scenarios.random(robot, cam, 1, m["seed"], args.id, **models.scenario_options)
-        sc = jax.tree_util.tree_map(lambda x: x[0], sc)
+        robot, cam, cfg, scs = study_tasks(args.study, [args.id])
+        sc = jax.tree_util.tree_map(lambda x: x[0], scs)
         return robot, cam, sc, cfg, f"scenario {args.id} of the study in {args.study}"
     robot, cam, sc, cfg = jv.scenarios.paper(reduced_fov=args.reduced_fov)
     return robot, cam, sc, cfg, "the paper's scenario" + (" with the reduced field of view" if args.reduced_fov else "")

@@ -14,6 +14,7 @@ import numpy as np
 from jaxvis.analysis.certify import certify_plan
 from jaxvis.analysis.refine import RefineConfig, refine_plan
 from jaxvis.batch.certify import certify_batch
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.pool import built_once
 from jaxvis.batch.refine import refine_batch
@@ -133,7 +134,7 @@ def _print_plan(title: str, d: dict) -> None:
 
 
 def _jit(name, fn):
-    return built_once(("cli plan", name), lambda: jax.jit(fn))
+    return built_once(("cli plan", name), lambda: Program(f"cli.plan.{name}", fn))
 
 
 class _Single:

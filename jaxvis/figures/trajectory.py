@@ -14,6 +14,7 @@ import jax
 import numpy as np
 
 from jaxvis.analysis.execution import execute, has_path, plan_scheme
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.pool import built_once
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
@@ -183,11 +184,12 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
     dtype = np.dtype(robot.dtype)
     plan, scenario = _as(plan, dtype), _as(scenario, dtype)
     scheme = plan_scheme(plan, cfg)
-    fn = built_once(("figures", "execute"), lambda: jax.jit(execute, static_argnames=("scheme", "frames")))
+    frames = int(frames)
+    fn = built_once(("figures", "execute", scheme, frames), lambda: Program(
+        f"figures.execute({scheme}, {frames})",
+        lambda r, c, sc, p, g, speed, fps: execute(r, c, sc, p, g, scheme, frames, speed, fps)))
     ex = jax.tree_util.tree_map(lambda x: np.asarray(x, float) if np.issubdtype(np.asarray(x).dtype, np.floating)
-                                else np.asarray(x),
-                                fn(robot, cam, scenario, plan, cfg, scheme=scheme, frames=int(frames),
-                                   speed=speed, fps=fps))
+                                else np.asarray(x), fn(robot, cam, scenario, plan, cfg, float(speed), fps))
     F = int(ex.valid.sum())
     K = int(plan.n_waypoints) + 2
     arm, joint_index = _drawn_arm(robot, ex.joint_frames[:F], ex.T_base_flange[:F], ex.T_base_cam[:F])

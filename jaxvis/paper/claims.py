@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.pool import built_once
 from jaxvis.kinematics.ik import branch_labels, ik
 from jaxvis.kinematics.robot import Robot, fk
@@ -74,7 +74,7 @@ def camera_poses(robot: Robot, scenario: Scenario):
 
 
 def _jitted(name, fn):
-    return built_once(("paper", name), lambda: jax.jit(fn))
+    return built_once(("paper", name), lambda: Program(f"paper.{name}", fn))
 
 
 def servo_path(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig = PAPER_CONFIG):

@@ -3,7 +3,7 @@
 A sweep is drawn against the swept value: success rate (planned and direct), mean waypoint
 count of the waypoint plans, and the 5th percentile and median of the minimum image margin
 of the successful plans. A study gets its status counts, waypoint-count histogram and margin
-histogram.
+histogram, and on request a gallery of example tasks drawn in 3D beside their images.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxvis.studies import gallery as studies_gallery
 from jaxvis.studies import results
 
 
@@ -76,10 +77,13 @@ def _figure_study(out: Path, s: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def write(out) -> dict:
-    """Write ``DIR/report.md`` and ``DIR/report.png``; returns their paths and the summary."""
+def write(out, gallery: bool = False, progress: bool = False) -> dict:
+    """Write ``DIR/report.md`` and ``DIR/report.png``; returns their paths and the summary.
+    ``gallery``: a study's example tasks drawn too (``studies.gallery``: they are planned
+    again), listed in the report with their figures under ``DIR/gallery/``."""
     out = Path(out)
     s = results.summarize(out)
+    examples = studies_gallery.write(out, progress=progress) if gallery else []
     png, md = out / "report.png", out / "report.md"
     if s["kind"] == "sweep":
         _figure_sweep(s, png)
@@ -91,5 +95,7 @@ def write(out) -> dict:
             f"Configuration hash `{m['config_hash'][:16]}`; jaxvis {m['versions']['jaxvis']}, "
             f"jax {m['versions']['jax']}; {m['devices']['local_devices']} {m['devices']['platform']} device(s) "
             f"x {m['devices']['processes']} process(es); {m['units']} result files of up to {m['chunk']:,} rows."]
+    if examples:
+        text += ["", studies_gallery.markdown(out, examples)]
     md.write_text("\n".join(text) + "\n")
-    return {"markdown": md, "figure": png, "summary": s}
+    return {"markdown": md, "figure": png, "summary": s, "gallery": examples}

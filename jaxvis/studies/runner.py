@@ -35,6 +35,8 @@ import platform
 import socket
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxvis.analysis.refine import RefineConfig
@@ -45,7 +47,7 @@ from jaxvis.planning.problem import validate
 from jaxvis.studies import config as studyconfig
 from jaxvis.studies import scenarios
 from jaxvis.studies.config import ConfigError
-from jaxvis.studies.results import MANIFEST, RESULTS, StudyError, completed, summarize
+from jaxvis.studies.results import MANIFEST, RESULTS, StudyError, completed, read_manifest, summarize
 from jaxvis.studies.rows import CERTIFY_COLUMNS, COLUMNS, REFINE_COLUMNS, table
 
 FORMAT = "jaxvis-study/1"
@@ -70,6 +72,21 @@ class Sweep:
         if self.param in studyconfig.STATIC_PLAN and not all(v == int(v) and v >= 1 for v in vals):
             raise ConfigError(f"sweep: {self.param} takes whole numbers >= 1, got {list(vals)}")
         object.__setattr__(self, "values", vals)
+
+
+def study_tasks(out, ids) -> tuple:
+    """Tasks ``ids`` of the study in ``out`` as it ran them: ``(robot, camera, plan config,
+    Scenario with a leading axis len(ids))``, from its manifest's configuration and seed (a
+    task is the same draw whatever else is drawn with it). ``StudyError`` for ids outside it."""
+    m = read_manifest(out)
+    ids = [int(i) for i in ids]
+    bad = [i for i in ids if not 0 <= i < m["n"]]
+    if bad:
+        raise StudyError(f"{out}: task id(s) {bad} outside the study's [0, {m['n']})")
+    models = studyconfig.build(m["config"])
+    parts = [scenarios.random(models.robot, models.camera, 1, m["seed"], i, **models.scenario_options) for i in ids]
+    scs = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
+    return models.robot, models.camera, models.plan, scs
 
 
 def parse_values(text: str) -> tuple:

@@ -57,6 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxvis._types import Array
+from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.pool import Pool, built_once, local_devices
 from jaxvis.kinematics import robots, se3
 from jaxvis.kinematics.ik import check_closed_form, ik
@@ -299,7 +300,7 @@ def sample(robot: Robot, camera: Camera, n: int, seed: int = 0, start: int = 0, 
             base = jax.random.PRNGKey(seed)
             return jax.vmap(lambda i: _one(robot, camera, jax.random.fold_in(base, i), o, dtype))(ids)
 
-        return jax.jit(batch)
+        return Program(f"scenarios.sample({sorted(o.items())}, {dtype})", batch)
 
     fn = built_once(("scenarios", jax.tree_util.tree_structure((robot, camera)), tuple(sorted(o.items())),
                      str(dtype)), build)

@@ -4,14 +4,18 @@ compiled, with the same bits."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import subprocess
 import sys
 
 import jax
+import numpy as np
 import pytest
 from helpers import subprocess_env
 
+import jaxvis as jv
 from jaxvis.batch import compile_cache
 from jaxvis.cli.main import main
 
@@ -95,3 +99,72 @@ def test_a_second_process_loads_what_the_first_compiled(tmp_path):
     assert runs[0]["hits"] == 0 and any(cache.iterdir())
     assert runs[1]["hits"] >= 1
     assert runs[0]["T"] == runs[1]["T"]  # the loaded executable is the compiled one: the same bits
+
+
+@pytest.fixture
+def traced_in(tmp_path, monkeypatch):
+    """The traced-program cache on, in ``tmp_path`` (and off again after the test)."""
+    monkeypatch.setattr(compile_cache, "_traced_dir", tmp_path / "traced")
+    return tmp_path / "traced"
+
+
+def _traces(counter):
+    def fk_batch(robot, q):
+        counter.append(1)  # runs once per trace, never when the traced program is loaded
+        return jax.vmap(lambda qi: jv.fk(robot, qi))(q)
+
+    return fk_batch
+
+
+def test_a_traced_program_is_stored_loaded_and_the_same_bits(traced_in):
+    robot = jv.robots.crs_a465()
+    q = np.linspace(-1, 1, 6 * 64).reshape(64, 6)
+    ref = np.asarray(jax.jit(jax.vmap(lambda qi: jv.fk(robot, qi)))(q))
+    counted = []
+    first = compile_cache.Program("test.fk_batch", _traces(counted))
+    np.testing.assert_array_equal(np.asarray(first(robot, q)), ref)
+    assert len(counted) == 1 and len(list(traced_in.glob("test.fk_batch-*.bin"))) == 1
+    first(robot, q + 0.5)  # the same types: the same program, no trace
+    assert len(counted) == 1
+    # A fresh program of the same name (a new process, as far as it knows) loads, not traces.
+    again = compile_cache.Program("test.fk_batch", _traces(counted))
+    np.testing.assert_array_equal(np.asarray(again(robot, q)), ref)
+    assert len(counted) == 1
+    # New types, a new static setting or a new name trace anew; so does a damaged file.
+    again(robot, q[:32])
+    again(jv.robots.puma560(), q)
+    compile_cache.Program("test.other", _traces(counted))(robot, q)
+    assert len(counted) == 4 and len(list(traced_in.glob("*.bin"))) == 4
+    for f in traced_in.glob("test.fk_batch-*.bin"):
+        f.write_bytes(b"damaged")
+    fresh = compile_cache.Program("test.fk_batch", _traces(counted))
+    np.testing.assert_array_equal(np.asarray(fresh(robot, q)), ref)
+    assert len(counted) == 5
+    # Off: plain jax.jit, nothing stored.
+    compile_cache.disable_traced()
+    assert compile_cache._traced_dir is None
+    off = compile_cache.Program("test.off", _traces(counted))
+    np.testing.assert_array_equal(np.asarray(off(robot, q)), ref)
+    assert not list(traced_in.glob("test.off-*.bin"))
+
+
+def test_the_traced_cache_keeps_to_its_size(tmp_path):
+    for k in range(5):
+        f = tmp_path / f"p{k}.bin"
+        f.write_bytes(b"x" * 1000)
+        os.utime(f, (1000 + k, 1000 + k))
+    compile_cache._evict(tmp_path, max_bytes=2500)
+    assert sorted(f.name for f in tmp_path.glob("*.bin")) == ["p3.bin", "p4.bin"]  # the most recently used
+
+
+@pytest.mark.slow  # compiles the planner's direct stage twice
+def test_plan_batch_through_the_traced_cache_is_the_same_bits(traced_in):
+    robot, cam, sc, cfg = jv.scenarios.paper(dtype=np.float32)
+    scs = jax.tree_util.tree_map(lambda x: np.stack([np.asarray(x)] * 3), sc)
+    cfg = dataclasses.replace(cfg, roadmap=jv.RoadmapConfig(branch_waypoints=False, roadmap=False))
+    cached = jv.plan_batch(robot, cam, scs, cfg, chunk=64)
+    assert len(list(traced_in.glob("plan_batch.*.bin"))) >= 2
+    compile_cache.disable_traced()
+    plain = jv.plan_batch(robot, cam, scs, cfg, chunk=64)
+    for name, a, b in zip(jv.Plan._fields, cached, plain):
+        np.testing.assert_array_equal(a, b, err_msg=name)

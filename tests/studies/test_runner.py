@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -225,6 +226,30 @@ def test_sweep_reuses_one_executable_and_reports(reference, tmp_path):
     assert "| DIRECT |" in r2["markdown"].read_text()
 
 
+def test_the_report_gallery_draws_example_tasks_as_their_rows(reference):
+    out, _, rows = reference
+    r = report.write(out, gallery=True)
+    entries = r["gallery"]
+    ids = rows["scenario_id"].to_numpy()
+    status = np.asarray(rows["status"].to_numpy(zero_copy_only=False)).astype(str)
+    method = np.asarray(rows["method"].to_numpy(zero_copy_only=False), dtype=object)
+    margin = rows["min_margin_px"].to_numpy()
+    groups = {(e["group"], e["example"]) for e in entries}
+    for m in set(method[np.isin(status, ["DIRECT", "WAYPOINTS"])]) - {None}:
+        sel = (method == m) & np.isin(status, ["DIRECT", "WAYPOINTS"])
+        least = next(e for e in entries if e["group"] == m and e["example"] == "least margin")
+        assert least["min_margin_px"] == pytest.approx(np.nanmin(margin[sel]))
+    for s in set(status) - {"DIRECT", "WAYPOINTS"}:
+        assert (s, "a failure") in groups
+    md = r["markdown"].read_text()
+    for e in entries:  # each drawn, listed, and the row it claims to be
+        i = int(np.nonzero(ids == e["id"])[0][0])
+        assert e["status"] == status[i] and e["min_margin_px"] == pytest.approx(float(margin[i]), nan_ok=True)
+        assert Path(e["figure"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"| {e['id']} | {e['status']} |" in md and f"gallery/task_{e['id']}.png" in md
+    assert f"jaxvis plan --study {out} --id K --animate" in md
+
+
 def test_a_k1_sweep_compiles_once_and_changes_margins(tmp_path):
     """``jaxvis sweep --param k1``: the pinhole camera becomes plumb_bob; after one value has
     compiled the distorted planner, more values compile nothing; the same tasks, other margins."""
@@ -283,9 +308,9 @@ def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, 
     out, _, rows = reference
     status = np.asarray(rows["status"].to_numpy(zero_copy_only=False)).astype(str)
     k = int(rows["scenario_id"].to_numpy()[np.nonzero(status == "WAYPOINTS")[0][0]])
-    j, png = tmp_path / "plan.json", tmp_path / "plan.png"
+    j, png, gif = tmp_path / "plan.json", tmp_path / "plan.png", tmp_path / "film" / "plan.gif"
     assert main(["plan", "--study", str(out), "--id", str(k), "--refine", "--certify", "--json", str(j),
-                 "--figure", str(png)]) == 0
+                 "--figure", str(png), "--animate", str(gif), "--speed", "0.5"]) == 0
     text = capsys.readouterr().out
     assert f"scenario {k} of the study" in text and "refined:" in text and "certified visible" in text
     d = json.loads(j.read_text())
@@ -297,5 +322,10 @@ def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, 
     assert len(d["refined"]["q"]) == d["refined"]["waypoints"] + 2
     assert len(d["certified"]["segments"]) == d["refined"]["waypoints"] + 1
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from PIL import Image
+
+    with Image.open(gif) as im:  # the refined plan moving, at half speed
+        assert im.n_frames == d["animation"]["frames"] > 2 and d["animation"]["played_at"] == pytest.approx(0.5)
+    assert f"animation (refined plan): {gif}" in text
     assert main(["plan", "--study", str(out)]) == 2  # no --id
     assert "--id" in capsys.readouterr().err
