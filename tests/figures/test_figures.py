@@ -232,3 +232,18 @@ def test_mp4_needs_ffmpeg(tmp_path):
     else:
         with pytest.raises(ValueError, match=r"\.mp4 needs ffmpeg, which is not installed here; write \.gif"):
             animation.check_path(tmp_path / "a.mp4")
+
+
+def test_mp4_frames_reach_the_encoder_whole(paper, tmp_path, monkeypatch):
+    """The MP4 path pipes raw RGB frames to ffmpeg; a stand-in encoder counts the bytes."""
+    import matplotlib as mpl
+
+    fake = tmp_path / "ffmpeg"
+    fake.write_text('#!/bin/sh\nfor a; do out="$a"; done\nwc -c > "$out"\n')
+    fake.chmod(0o755)
+    monkeypatch.setitem(mpl.rcParams, "animation.ffmpeg_path", str(fake))
+    robot, cam, sc, cfg, plan = paper
+    info = figures.write_animation(tmp_path / "plan.mp4", robot, cam, sc, plan, cfg, speed=1.0, hold_s=0.2)
+    w, h = int(animation.SIZE_IN[0] * animation.DPI), int(animation.SIZE_IN[1] * animation.DPI)
+    shown = info["frames"] + round(0.2 * float(cfg.fps))  # an MP4 repeats the last frame for the hold
+    assert int(info["path"].read_text()) == shown * (w - w % 2) * (h - h % 2) * 3
