@@ -66,11 +66,8 @@ def draw_image(ax, cam, uv, depth, border_px: float, title: str = "", nodes=None
     Samples outside the allowed region (or behind the camera) are drawn red. Returns whether
     the whole path stayed in the allowed region.
     """
-    import matplotlib.patches as mpatches
-
     W, H, b = float(cam.width), float(cam.height), float(border_px)
-    ax.add_patch(mpatches.Rectangle((0, 0), W, H, fill=False, lw=1.5, ec="k"))
-    ax.add_patch(mpatches.Rectangle((b, b), W - 2 * b, H - 2 * b, fill=False, lw=0.8, ec="0.5", ls="--"))
+    draw_frame(ax, cam, border_px)
     u, v = uv[..., 0], uv[..., 1]
     bad = (u < b) | (u > W - b) | (v < b) | (v > H - b) | (depth <= 1e-3)
     for k in range(uv.shape[1]):
@@ -84,13 +81,7 @@ def draw_image(ax, cam, uv, depth, border_px: float, title: str = "", nodes=None
                 label="waypoint")
     ok = not bad.any()
     ax.set_title(f"{title}\n{'visible' if ok else 'leaves the view'}", fontsize=9, color="k" if ok else "tab:red")
-    pad = 0.25 * W
-    ax.set_xlim(min(-pad, np.nanmin(u) - 20), max(W + pad, np.nanmax(u) + 20) if np.isfinite(u).all() else W + pad)
-    ax.set_ylim(max(H + pad, np.nanmax(v) + 20) if np.isfinite(v).all() else H + pad, min(-pad, np.nanmin(v) - 20))
-    ax.set_xlim(max(ax.get_xlim()[0], -2 * W), min(ax.get_xlim()[1], 3 * W))
-    ax.set_ylim(min(ax.get_ylim()[0], 3 * H), max(ax.get_ylim()[1], -2 * H))
-    ax.set_aspect("equal")
-    ax.tick_params(labelsize=7)
+    image_limits(ax, cam, uv)
     return ok
 
 
