@@ -152,6 +152,9 @@ def test_a_plan_without_a_path_shows_the_start_pose(paper, tmp_path):
     np.testing.assert_allclose(tr.q[0], np.asarray(sc.q_initial), atol=0)
     path = figures.write_plan_figure(tmp_path / "failed.png", robot, cam, sc, failed, cfg, trajectory_=tr)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    film = figures.write_animation(tmp_path / "failed.gif", robot, cam, sc, failed, cfg, trajectory_=tr)
+    with Image.open(film["path"]) as im:  # the start pose, held
+        assert im.n_frames == film["frames"] == 1 and im.info["duration"] >= 500
 
 
 def test_a_batch_of_plans_is_drawn_by_index(paper, still):
