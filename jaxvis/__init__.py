@@ -3,14 +3,14 @@
 Pure JAX functions for one instance (one configuration, one path, one camera); batch them
 with ``jax.vmap``, or with the ``*_batch`` host edges. The subpackages are the pipeline, each
 importing only the ones before it: ``kinematics`` -> ``vision`` -> ``motion`` -> ``planning``
--> ``analysis`` -> ``batch`` -> ``figures`` -> ``paper`` -> ``studies`` -> ``bench`` -> ``cli``. This module
+-> ``scene`` -> ``analysis`` -> ``batch`` -> ``figures`` -> ``paper`` -> ``studies`` -> ``bench`` -> ``cli``. This module
 only re-exports the public names from their homes.
 """
 
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
 from importlib.metadata import version as _version
 
-from jaxvis import analysis, batch, figures, kinematics, motion, paper, planning, studies, vision
+from jaxvis import analysis, batch, figures, kinematics, motion, paper, planning, scene, studies, vision
 from jaxvis.analysis.certify import Certificate, certify_plan, certify_segment
 from jaxvis.analysis.refine import RefineConfig, Refined, refine_plan
 from jaxvis.analysis.sensitivity import Sigmas
@@ -46,6 +46,7 @@ from jaxvis.planning.problem import (
     validate,
 )
 from jaxvis.planning.status import Method, Status
+from jaxvis.scene.scene import Scene
 from jaxvis.studies import scenarios
 from jaxvis.vision import cameras, target
 from jaxvis.vision.camera import (
@@ -85,6 +86,7 @@ __all__ = [
     "Refined",
     "Robot",
     "Scenario",
+    "Scene",
     "Segment",
     "ServoConfig",
     "ServoResult",
@@ -127,6 +129,7 @@ __all__ = [
     "robots",
     "scenario_from_configurations",
     "scenarios",
+    "scene",
     "se3",
     "servo",
     "servo_camera",

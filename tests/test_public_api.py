@@ -16,7 +16,7 @@ import jaxvis as jv
 
 ROOT = pathlib.Path(jv.__file__).parent
 #: The pipeline, in order: a folder may import only itself and the folders before it.
-LAYERS = ("_types", "_xla", "kinematics", "vision", "motion", "planning", "analysis", "batch", "figures", "paper", "studies",
+LAYERS = ("_types", "_xla", "kinematics", "vision", "motion", "planning", "scene", "analysis", "batch", "figures", "paper", "studies",
           "bench", "cli")
 
 
@@ -77,7 +77,7 @@ def test_each_folder_imports_only_the_folders_before_it(layer):
 
 def test_the_core_folders_never_compile():
     """kinematics .. analysis are pure single-instance JAX: no ``jax.jit`` (the host edge compiles)."""
-    for layer in ("kinematics", "vision", "motion", "planning", "analysis"):
+    for layer in ("kinematics", "vision", "motion", "planning", "scene", "analysis"):
         for path in (ROOT / layer).rglob("*.py"):
             assert "jax.jit" not in path.read_text(), path
 

@@ -67,6 +67,8 @@ class _Movie:
         axi = fig.add_subplot(1, 2, 2)
         world.setup_axes(ax3, tr)
         ax3.view_init(elev=22, azim=-60)
+        if tr.scene is not None:
+            world.draw_scene(ax3, tr.scene, *world.bounds(tr))
         world.draw_target(ax3, tr.points_base, tr.edges)
         self.K = K = tr.arm_waypoints.shape[0]
         for w in (0, K - 1):
@@ -75,6 +77,8 @@ class _Movie:
         self.arm = world.draw_arm(ax3, tr.arm[0], tr.joint_index)
         self.frustum = world.draw_frustum(ax3, tr.arm[0, -1], tr.frustum[0], world.ARM)
         (self.path3,) = ax3.plot(*tr.flange_path[:1].T, lw=1.0, ls="--", color=world.ARM)
+        (self.hits,) = ax3.plot(*world.collision_lines(tr.arm[0], tr.colliding[0]).T, lw=world.LINK_WIDTH,
+                                color=world.HIDDEN, solid_capstyle="round")
         image.draw_frame(axi, cam, tr.border_px)
         if K > 2:
             axi.plot(*tr.uv_waypoints[1:-1].reshape(-1, 2).T, "s", ms=3, mfc="none", color=world.WAYPOINT)
@@ -86,28 +90,33 @@ class _Movie:
         self.text = axi.text(0.02, 0.02, "", transform=axi.transAxes, fontsize=8, va="bottom",
                              bbox=dict(fc="white", ec="0.7", alpha=0.85))
         self.played_at = tr.step_s * fps
-        fig.suptitle((f"{title}\n" if title else "") + describe(tr)
-                     + (f"; played at {self.played_at:.2g}x" if abs(self.played_at - 1.0) > 1e-6 else ""), fontsize=9)
-        fig.subplots_adjust(left=0.0, right=0.98, bottom=0.06, top=0.86, wspace=0.05)
-        self.moving = [*self.arm, self.frustum, self.path3, *self.trails, self.box, self.dots, self.text]
+        text = ((f"{title}\n" if title else "") + describe(tr)
+                + (f"; played at {self.played_at:.2g}x" if abs(self.played_at - 1.0) > 1e-6 else ""))
+        fig.suptitle(text, fontsize=9)
+        fig.subplots_adjust(left=0.0, right=0.98, bottom=0.06, top=0.93 - 0.05 * text.count("\n"), wspace=0.05)
+        self.moving = [*self.arm, self.frustum, self.path3, self.hits, *self.trails, self.box, self.dots, self.text]
 
     def update(self, f: int) -> list:
         tr = self.tr
         world.move_arm(self.arm, tr.arm[f], tr.joint_index)
         world.move_frustum(self.frustum, tr.arm[f, -1], tr.frustum[f])
         self.path3.set_data_3d(*tr.flange_path[: f + 1].T)
+        self.hits.set_data_3d(*world.collision_lines(tr.arm[f], tr.colliding[f]).T)
         m = tr.margin[f]
         bad = m < 0
+        hidden = tr.occluded[f]
         self.frustum.set_color(world.BAD if bad.any() else world.ARM)
         for k, line in enumerate(self.trails):
             line.set_data(tr.uv[: f + 1, k, 0], tr.uv[: f + 1, k, 1])
         self.box.set_data(*_polyline(tr.uv[f], tr.edges).T)
         self.box.set_color(world.BAD if bad.any() else "tab:purple")
         self.dots.set_offsets(tr.uv[f])
-        self.dots.set_color(np.where(bad, world.BAD, "tab:green").tolist())
+        self.dots.set_color(np.where(hidden, world.HIDDEN, np.where(bad, world.BAD, "tab:green")).tolist())
         self.text.set_text(f"t = {tr.t_s[f]:.2f} s   segment {tr.segment[f] + 1}/{self.K - 1}\n"
                            f"margin {m.min():.1f} px (vertex {int(np.argmin(m))})"
-                           + (f"\n{int(bad.sum())} vert{'ices' if bad.sum() > 1 else 'ex'} outside" if bad.any() else ""))
+                           + (f"\n{int(bad.sum())} vert{'ices' if bad.sum() > 1 else 'ex'} outside" if bad.any() else "")
+                           + (f"\n{int(hidden.sum())} hidden by the workcell" if hidden.any() else "")
+                           + ("\na link hits the workcell" if tr.colliding[f].any() else ""))
         return self.moving
 
     def images(self, dpi: float):
@@ -128,15 +137,15 @@ class _Movie:
             yield np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def _trajectory(robot, cam, scenario, plan, cfg, index, speed, max_frames, trajectory_):
+def _trajectory(robot, cam, scenario, plan, cfg, index, speed, max_frames, trajectory_, scene):
     if not max_frames >= 2:
         raise ValueError(f"max_frames: need at least 2, got {max_frames}")
     if trajectory_ is not None:
         return trajectory_
-    return trajectory(robot, cam, scenario, plan, cfg, index=index, frames=int(max_frames), speed=speed)
+    return trajectory(robot, cam, scenario, plan, cfg, index=index, frames=int(max_frames), speed=speed, scene=scene)
 
 
-def animate_plan(robot, cam, scenario, plan, cfg=None, *, index: int | None = None, speed: float = 1.0,
+def animate_plan(robot, cam, scenario, plan, cfg=None, *, scene=None, index: int | None = None, speed: float = 1.0,
                  max_frames: int = MAX_FRAMES, hold_s: float = HOLD_S, title: str | None = None,
                  trajectory_: Trajectory | None = None):
     """The animation of ``plan`` (from ``jv.plan``, or ``jv.plan_batch`` with ``index``): a
@@ -145,6 +154,7 @@ def animate_plan(robot, cam, scenario, plan, cfg=None, *, index: int | None = No
     ``frame_count`` its frames. Frames fall every ``speed / cfg.fps`` s of the motion and play
     at ``cfg.fps`` (``speed`` times real time), at most ``max_frames`` of them (a longer motion
     is sampled more coarsely and plays faster), then the final pose for ``hold_s`` s.
+    ``scene``: a ``jv.Scene`` drawn too; vertices it hides and links it touches turn magenta.
     ``trajectory_``: an evaluated ``Trajectory`` (``trajectory(..., speed=, frames=)``) to draw.
     """
     from matplotlib import animation
@@ -152,7 +162,7 @@ def animate_plan(robot, cam, scenario, plan, cfg=None, *, index: int | None = No
     cfg = PlanConfig() if cfg is None else cfg
     if not hold_s >= 0:
         raise ValueError(f"hold_s: need a duration >= 0 s, got {hold_s}")
-    tr = _trajectory(robot, cam, scenario, plan, cfg, index, speed, max_frames, trajectory_)
+    tr = _trajectory(robot, cam, scenario, plan, cfg, index, speed, max_frames, trajectory_, scene)
     movie = _Movie(cam, tr, float(cfg.fps), hold_s, title)
     anim = animation.FuncAnimation(movie.fig, movie.update, frames=movie.order, interval=1000.0 / movie.fps,
                                    blit=False, repeat=True)
@@ -197,7 +207,8 @@ def _write_mp4(path: Path, frames: list, order: list, fps: float) -> None:
         raise RuntimeError(f"ffmpeg failed writing {path}: {err.decode(errors='replace').strip()}")
 
 
-def write_animation(path, robot, cam, scenario, plan, cfg=None, *, index: int | None = None, speed: float = 1.0,
+def write_animation(path, robot, cam, scenario, plan, cfg=None, *, scene=None, index: int | None = None,
+                    speed: float = 1.0,
                     max_frames: int = MAX_FRAMES, hold_s: float = HOLD_S, title: str | None = None,
                     trajectory_: Trajectory | None = None) -> dict:
     """``animate_plan``'s film written to ``path`` (``.gif``, or ``.mp4`` where ffmpeg is
@@ -211,7 +222,7 @@ def write_animation(path, robot, cam, scenario, plan, cfg=None, *, index: int | 
     cfg = PlanConfig() if cfg is None else cfg
     if not hold_s >= 0:
         raise ValueError(f"hold_s: need a duration >= 0 s, got {hold_s}")
-    tr = _trajectory(robot, cam, scenario, plan, cfg, index, speed, max_frames, trajectory_)
+    tr = _trajectory(robot, cam, scenario, plan, cfg, index, speed, max_frames, trajectory_, scene)
     movie = _Movie(cam, tr, float(cfg.fps), hold_s, title)
     try:
         frames = list(movie.images(DPI))

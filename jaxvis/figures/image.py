@@ -143,6 +143,10 @@ def draw_plan_image(ax, cam, tr, title: str = "") -> None:
         if bad[:, k].any():
             ax.plot(np.where(bad[:, k], u[:, k], np.nan), np.where(bad[:, k], v[:, k], np.nan), lw=1.6,
                     color="tab:red")
+    if tr.occlusion_m is not None and tr.occluded.any():
+        hid = tr.occluded
+        ax.plot(np.where(hid, u, np.nan).T.ravel(), np.where(hid, v, np.nan).T.ravel(), ".", ms=3, color="magenta",
+                label=f"sight line blocked ({int(hid.any(axis=1).sum())} frames)")
     ax.plot(*tr.uv_waypoints[0].T, "o", ms=4, color="tab:green", label="start")
     ax.plot(*tr.uv_waypoints[-1].T, "x", ms=5, color="k", label="goal")
     if tr.uv_waypoints.shape[0] > 2:

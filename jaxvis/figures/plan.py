@@ -26,13 +26,24 @@ def describe(tr: Trajectory) -> str:
     by = f" ({STAGES.get(tr.method, tr.method)})" if tr.method else ""
     n = tr.waypoints_q.shape[0] - 2
     return (f"{tr.status}{by}: {n} waypoint{'s' if n != 1 else ''}, {tr.scheme} segments, least margin "
-            f"{tr.min_margin_px:.1f} px, {float(tr.durations_s.sum()):.2f} s")
+            f"{tr.min_margin_px:.1f} px, {float(tr.durations_s.sum()):.2f} s" + workcell(tr))
+
+
+def workcell(tr: Trajectory) -> str:
+    """What the scene does to the motion, for a title ('' without a scene)."""
+    if tr.scene is None:
+        return ""
+    hidden, hit = tr.occluded.any(axis=1), tr.colliding.any(axis=1)
+    return (f"\nsight lines blocked in {int(hidden.sum())} of {tr.frames} frames; links hit the workcell in "
+            f"{int(hit.sum())} (least clearance {1000 * float(tr.clearance_m.min()):.0f} mm)")
 
 
 def draw_world(ax, tr: Trajectory) -> None:
     """The 3D panel: the arm at the start, each waypoint and the goal, their frusta, the flange's
     path, the target, and the sight line to the vertex of least margin at that moment."""
     world.setup_axes(ax, tr)
+    if tr.scene is not None:
+        world.draw_scene(ax, tr.scene, *world.bounds(tr))
     world.draw_target(ax, tr.points_base, tr.edges)
     K = tr.arm_waypoints.shape[0]
     for w in range(K):
@@ -40,6 +51,14 @@ def draw_world(ax, tr: Trajectory) -> None:
         world.draw_arm(ax, tr.arm_waypoints[w], tr.joint_index, color=color, alpha=1.0 if w == K - 1 else 0.45,
                        width=world.LINK_WIDTH if w == K - 1 else world.LINK_WIDTH * 0.7)
         world.draw_frustum(ax, tr.arm_waypoints[w, -1], tr.frustum_waypoints[w], color)
+        if tr.clearance_waypoints_m is not None and (tr.clearance_waypoints_m[w] < 0).any():
+            ax.plot(*world.collision_lines(tr.arm_waypoints[w], tr.clearance_waypoints_m[w] < 0).T,
+                    lw=world.LINK_WIDTH, color=world.HIDDEN, solid_capstyle="round", zorder=5)
+    if tr.colliding.any():  # the pose of least clearance, its colliding links marked
+        f = int(np.argmin(tr.clearance_m.min(axis=1)))
+        world.draw_arm(ax, tr.arm[f], tr.joint_index, color="0.5", alpha=0.6, width=world.LINK_WIDTH * 0.5)
+        ax.plot(*world.collision_lines(tr.arm[f], tr.colliding[f]).T, lw=world.LINK_WIDTH, color=world.HIDDEN,
+                solid_capstyle="round", label=f"a link hits the workcell ({tr.t_s[f]:.2f} s)", zorder=5)
     ax.plot(*tr.flange_path.T, lw=1.2, color=world.ARM, ls="--", label="flange path", zorder=2)
     f, k = tr.least_margin()
     worst = world.BAD if tr.margin[f, k] < 0 else "goldenrod"
@@ -49,16 +68,18 @@ def draw_world(ax, tr: Trajectory) -> None:
     ax.legend(fontsize=6, loc="upper left")
 
 
-def plan_figure(robot, cam, scenario, plan, cfg=None, *, index: int | None = None, title: str | None = None,
-                trajectory_: Trajectory | None = None):
+def plan_figure(robot, cam, scenario, plan, cfg=None, *, scene=None, index: int | None = None,
+                title: str | None = None, trajectory_: Trajectory | None = None):
     """The still figure of ``plan`` (from ``jv.plan``, or ``jv.plan_batch`` with ``index``):
     ``(fig, (ax_3d, ax_image))``. ``cfg``: the ``PlanConfig`` it was planned with (default
-    ``PlanConfig()``); it sets the schemes' timing and the border. ``trajectory_``: an
-    evaluated ``Trajectory`` to draw instead of evaluating the plan again.
+    ``PlanConfig()``); it sets the schemes' timing and the border. ``scene``: a ``jv.Scene``
+    drawn too, with the sight lines it blocks and the links it touches marked (magenta).
+    ``trajectory_``: an evaluated ``Trajectory`` to draw instead of evaluating the plan again.
     """
     import matplotlib.pyplot as plt
 
-    tr = trajectory(robot, cam, scenario, plan, cfg, index=index) if trajectory_ is None else trajectory_
+    tr = (trajectory(robot, cam, scenario, plan, cfg, index=index, scene=scene) if trajectory_ is None
+          else trajectory_)
     fig = plt.figure(figsize=(10.0, 4.6))
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     axi = fig.add_subplot(1, 2, 2)
@@ -66,8 +87,10 @@ def plan_figure(robot, cam, scenario, plan, cfg=None, *, index: int | None = Non
     image.draw_plan_image(axi, cam, tr, "the camera's image")
     axi.legend(fontsize=6, loc="lower right")
     ax3.view_init(elev=22, azim=-60)
-    fig.suptitle(describe(tr) if title is None else f"{title}\n{describe(tr)}", fontsize=10)
-    fig.subplots_adjust(left=0.0, right=0.98, bottom=0.07, top=0.86, wspace=0.05)
+    text = describe(tr) if title is None else f"{title}\n{describe(tr)}"
+    fig.suptitle(text, fontsize=10)
+    # Room for the title's lines above the panels' own titles.
+    fig.subplots_adjust(left=0.0, right=0.98, bottom=0.07, top=0.92 - 0.045 * text.count("\n"), wspace=0.05)
     return fig, (ax3, axi)
 
 

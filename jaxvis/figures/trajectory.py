@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxvis.analysis.execution import execute, has_path, plan_scheme
@@ -19,6 +20,7 @@ from jaxvis.batch.pool import built_once
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.status import Method, Status
+from jaxvis.scene.scene import Scene, capsule_margin, segment_margin
 from jaxvis.vision.camera import Camera, undistort_points
 from jaxvis.vision.target import BOX_EDGES
 
@@ -26,6 +28,12 @@ from jaxvis.vision.target import BOX_EDGES
 STILL_FRAMES = 240
 #: Points along each edge of the frustum's far rectangle (a distorted lens bends its edges).
 RIM_POINTS = 9
+#: Radius (m) of the drawn links when checked against a scene: a conservative forearm of an
+#: industrial arm of the A465's size (its links are 9 cm across, or less).
+LINK_RADIUS_M = 0.045
+#: A sight line stops this short of the camera and of the vertex (m), so the surfaces they
+#: sit on do not count as blocking them.
+SIGHT_TRIM_M = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +46,10 @@ class Trajectory:
     offset corners between them (``d`` along the previous z of a standard table, ``a`` along
     the previous x of a modified one), then the flange and the camera centre; ``joint_index``
     ``(n + 1,)`` where frames 0..n sit in it. ``arm_waypoints`` ``(K, P, 3)`` the same at the
-    waypoints. ``frustum`` ``(F, 4 * RIM_POINTS, 3)``: the image border's rays cut at the
+    waypoints. With a ``scene``: ``occlusion_m`` ``(F, N)`` each vertex's sight line's margin to
+    the obstacles (the camera centre to the vertex, 1 mm short of both), ``clearance_m``
+    ``(F, P - 1)`` and ``clearance_waypoints_m`` ``(K, P - 1)`` each drawn link's, as a capsule
+    of ``link_radius_m``, to the obstacles and the table. ``frustum`` ``(F, 4 * RIM_POINTS, 3)``: the image border's rays cut at the
     target's mean depth; ``frustum_waypoints`` likewise. The rest as ``execution.Execution``,
     cut to the used frames and waypoints.
     """
@@ -69,6 +80,23 @@ class Trajectory:
     points_base: np.ndarray
     edges: tuple
     border_px: float
+    scene: object = None
+    occlusion_m: np.ndarray | None = None
+    clearance_m: np.ndarray | None = None
+    clearance_waypoints_m: np.ndarray | None = None
+    link_radius_m: float = 0.0
+
+    @property
+    def occluded(self) -> np.ndarray:
+        """``(F, N)``: the vertex's sight line enters an obstacle (all False without a scene)."""
+        return np.zeros(self.margin.shape, bool) if self.occlusion_m is None else self.occlusion_m < 0
+
+    @property
+    def colliding(self) -> np.ndarray:
+        """``(F, P - 1)``: the drawn link (``arm[f, i] -> arm[f, i + 1]``) touches an obstacle or
+        the table (all False without a scene)."""
+        shape = (self.arm.shape[0], self.arm.shape[1] - 1)
+        return np.zeros(shape, bool) if self.clearance_m is None else self.clearance_m < 0
 
     @property
     def frames(self) -> int:
@@ -144,6 +172,19 @@ def _frustum(rays, T_base_cam, depth) -> np.ndarray:
     return np.einsum("...ij,...rj->...ri", T_base_cam[..., :3, :3], p) + T_base_cam[..., None, :3, 3]
 
 
+def _workcell(scene, arm, arm_wp, points, radius):
+    """Sight-line margins ``(F, N)`` and link clearances ``(F, P - 1)``, ``(K, P - 1)`` (m)."""
+    def sight(cam, p):
+        u = (p - cam) / jnp.maximum(jnp.linalg.norm(p - cam), SIGHT_TRIM_M)
+        return segment_margin(scene, cam + SIGHT_TRIM_M * u, p - SIGHT_TRIM_M * u)
+
+    def links(pts):
+        return jax.vmap(lambda a, b: capsule_margin(scene, a, b, radius))(pts[:-1], pts[1:])
+
+    occ = jax.vmap(lambda pts: jax.vmap(lambda p: sight(pts[-1], p))(points))(arm)
+    return occ, jax.vmap(links)(arm), jax.vmap(links)(arm_wp)
+
+
 def _one(tree, index):
     if index is None:
         return tree
@@ -157,7 +198,8 @@ def _as(tree, dtype):
 
 def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConfig | None = None, *,
                index: int | None = None, frames: int = STILL_FRAMES, speed: float = float("inf"),
-               fps: float | None = None) -> Trajectory:
+               fps: float | None = None, scene: Scene | None = None,
+               link_radius_m: float = LINK_RADIUS_M) -> Trajectory:
     """Evaluate ``plan`` (from ``plan`` or ``plan_batch``; with ``index``, row ``index`` of a
     batch of plans and scenarios) at up to ``frames`` frames: ``speed = inf`` spreads them
     evenly over the motion (a still figure), a finite ``speed`` samples every ``speed / fps``
@@ -201,6 +243,19 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
     def reach(T):  # the target's distance along the optical axis
         return np.maximum(np.einsum("...i,...i->...", centre - T[..., :3, 3], T[..., :3, 2]), 0.05)
 
+    work = {}
+    if scene is not None:
+        if not isinstance(scene, Scene):
+            raise TypeError(f"scene: need a jaxvis Scene (jv.Scene.create), got {type(scene).__name__}")
+        if not (np.isfinite(link_radius_m) and link_radius_m >= 0):
+            raise ValueError(f"link_radius_m: need a radius >= 0 m, got {link_radius_m}")
+        scene = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype), scene)
+        check = built_once(("figures", "workcell"), lambda: Program("figures.workcell", _workcell))
+        occ, clear, clear_wp = (np.asarray(x, float) for x in check(
+            scene, np.asarray(arm, dtype), np.asarray(arm_wp, dtype), np.asarray(ex.points_base, dtype),
+            np.asarray(link_radius_m, dtype)))
+        work = dict(scene=scene, occlusion_m=occ, clearance_m=clear, clearance_waypoints_m=clear_wp,
+                    link_radius_m=float(link_radius_m))
     method = Method(int(plan.method))
     return Trajectory(
         status=Status(int(plan.status)).name, has_path=path, method=None if method == Method.NONE else method.name.lower(),
@@ -211,5 +266,5 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
         frustum_waypoints=_frustum(rays, ex.T_base_cam_waypoints[:K], reach(ex.T_base_cam_waypoints[:K])),
         uv_waypoints=ex.uv_waypoints[:K], T_base_cam_waypoints=ex.T_base_cam_waypoints[:K],
         durations_s=ex.durations_s[: K - 1], step_s=float(ex.step_s), T_base_obj=ex.T_base_obj,
-        points_base=ex.points_base, edges=box_edges(scenario.points_obj), border_px=float(cfg.border_px),
+        points_base=ex.points_base, edges=box_edges(scenario.points_obj), border_px=float(cfg.border_px), **work,
     )

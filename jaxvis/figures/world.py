@@ -94,3 +94,47 @@ def setup_axes(ax, tr, title: str = "") -> None:
     ax.tick_params(labelsize=6, pad=-2)
     if title:
         ax.set_title(title, fontsize=9)
+
+
+#: Colour of what the workcell hides or hits: occluded sight lines, colliding links.
+HIDDEN = "magenta"
+
+
+def _box_lines(T: np.ndarray, half: np.ndarray) -> np.ndarray:
+    corners = np.array([[(i >> 0) & 1, (i >> 1) & 1, (i >> 2) & 1] for i in range(8)], float) * 2 - 1
+    p = (corners * half) @ T[:3, :3].T + T[:3, 3]
+    parts = []
+    for i in range(8):
+        for j in range(i + 1, 8):
+            if bin(i ^ j).count("1") == 1:
+                parts += [p[[i, j]], np.full((1, 3), np.nan)]
+    return np.vstack(parts)
+
+
+def draw_scene(ax, scene, lo: np.ndarray, hi: np.ndarray) -> None:
+    """The workcell: boxes as wireframes, spheres as three great circles, capsules as their
+    axis drawn wide, the table top as a translucent plane over the drawn area."""
+    for T, h in zip(np.asarray(scene.box_poses), np.asarray(scene.box_half_extents)):
+        ax.plot(*_box_lines(T, h).T, lw=1.0, color="saddlebrown", zorder=1)
+    phi = np.linspace(0, 2 * np.pi, 49)
+    for c, r in zip(np.asarray(scene.sphere_centres), np.asarray(scene.sphere_radii)):
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            ring = np.tile(c, (phi.size, 1))
+            ring[:, a] += r * np.cos(phi)
+            ring[:, b] += r * np.sin(phi)
+            ax.plot(*ring.T, lw=0.8, color="saddlebrown", zorder=1)
+    for e, r in zip(np.asarray(scene.capsule_ends), np.asarray(scene.capsule_radii)):
+        ax.plot(*e.T, lw=max(2.0, 200 * float(r)), color="saddlebrown", alpha=0.35, solid_capstyle="round")
+    z = float(scene.table_z)
+    if np.isfinite(z) and lo[2] <= z <= hi[2]:
+        xx, yy = np.meshgrid([lo[0], hi[0]], [lo[1], hi[1]])
+        ax.plot_surface(xx, yy, np.full_like(xx, z), color="tan", alpha=0.25, linewidth=0, shade=False)
+
+
+def collision_lines(points: np.ndarray, colliding: np.ndarray) -> np.ndarray:
+    """The colliding links of one pose (``points`` ``(P, 3)``, ``colliding`` ``(P - 1,)``) as one
+    NaN-separated polyline (empty where none collides)."""
+    parts = []
+    for i in np.nonzero(colliding)[0]:
+        parts += [points[[i, i + 1]], np.full((1, 3), np.nan)]
+    return np.vstack(parts) if parts else np.full((1, 3), np.nan)

@@ -250,3 +250,68 @@ def test_mp4_frames_reach_the_encoder_whole(paper, tmp_path, monkeypatch):
     w, h = int(animation.SIZE_IN[0] * animation.DPI), int(animation.SIZE_IN[1] * animation.DPI)
     shown = info["frames"] + round(0.2 * float(cfg.fps))  # an MP4 repeats the last frame for the hold
     assert int(info["path"].read_text()) == shown * (w - w % 2) * (h - h % 2) * 3
+
+
+def _segment_hits_box(a, b, T, half) -> bool:
+    """Slab test (numpy): does the segment a -> b pass through the box ``T``, ``half``?"""
+    R, t = T[:3, :3], T[:3, 3]
+    p, d = R.T @ (a - t), R.T @ (b - a)
+    lo, hi = 0.0, 1.0
+    for k in range(3):
+        if abs(d[k]) < 1e-15:
+            if abs(p[k]) > half[k]:
+                return False
+            continue
+        t0, t1 = sorted(((-half[k] - p[k]) / d[k], (half[k] - p[k]) / d[k]))
+        lo, hi = max(lo, t0), min(hi, t1)
+        if lo > hi:
+            return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def cell(paper, still):
+    """A 4 cm box on vertex 0's sight line at the start, and a table 10 cm above the base."""
+    robot, cam, sc, cfg, plan = paper
+    T = np.eye(4)
+    T[:3, 3] = 0.5 * (still.arm[0, -1] + still.points_base[0])
+    scene = jv.Scene.create(boxes=[(T, (0.04, 0.04, 0.04))], table_z=0.1, dtype=np.float64)
+    return scene, trajectory(robot, cam, sc, plan, cfg, scene=scene, frames=64)
+
+
+def test_the_workcell_blocks_sight_lines_and_touches_links(paper, cell):
+    robot, cam, sc, cfg, plan = paper
+    scene, tr = cell
+    T, half = np.asarray(scene.box_poses[0]), np.asarray(scene.box_half_extents[0])
+    hits = np.array([[_segment_hits_box(tr.arm[f, -1], p, T, half) for p in tr.points_base] for f in range(tr.frames)])
+    assert hits[0, 0] and not hits.all()  # the box hides vertex 0 at the start, not everything all the time
+    clear = np.abs(tr.occlusion_m) > 1e-6  # away from grazing lines the margin's sign is the slab test's
+    np.testing.assert_array_equal(tr.occluded[clear], hits[clear])
+    # The links against the table 10 cm up: the base link, from the floor, always touches it.
+    r = tr.link_radius_m
+    low = np.minimum(tr.arm[:, :-1, 2], tr.arm[:, 1:, 2]) - r - 0.1
+    box = tr.clearance_m  # the table or the box, whichever is nearer
+    assert (box <= low + 1e-9).all() and tr.colliding[:, 0].all()
+    fig, (ax3, axi) = figures.plan_figure(robot, cam, sc, plan, cfg, trajectory_=tr)
+    labels = [ln.get_label() for ln in axi.get_lines()] + [ln.get_label() for ln in ax3.get_lines()]
+    assert any(name.startswith("sight line blocked") for name in labels)
+    assert any(name.startswith("a link hits the workcell") for name in labels)
+    assert "sight lines blocked in" in fig._suptitle.get_text()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_bad_scenes_are_refused_by_name():
+    with pytest.raises(ValueError, match=r"scene\.boxes\[0\] size: need 3 finite edge lengths > 0"):
+        jv.Scene.create(boxes=[(np.eye(4), (0.1, -1.0, 0.1))])
+    with pytest.raises(ValueError, match=r"scene\.boxes\[1\] pose"):
+        jv.Scene.create(boxes=[(np.eye(4), 0.1), (np.zeros((4, 4)), 0.1)])
+    with pytest.raises(ValueError, match=r"scene\.spheres\[0\] radius"):
+        jv.Scene.create(spheres=[((0, 0, 0), 0.0)])
+    with pytest.raises(ValueError, match=r"scene\.capsules\[0\] ends"):
+        jv.Scene.create(capsules=[((0, 0), (1, 1, 1), 0.1)])
+    with pytest.raises(ValueError, match=r"scene\.table_z"):
+        jv.Scene.create(table_z=float("nan"))
+    s = jv.Scene.create(boxes=[(np.eye(4), 0.1)], spheres=[((1, 0, 0), 0.2)], table_z=0.0)
+    assert s.n_obstacles == 2 and s.capsule_ends.shape == (0, 2, 3)

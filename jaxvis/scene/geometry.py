@@ -1,0 +1,371 @@
+"""Distances between segments and the workcell's primitives: points, segments, capsules, spheres
+and oriented boxes.
+
+Pure single-instance JAX: points are ``(3,)``, radii scalars, a box its pose ``T_world_box``
+``(4, 4)`` (maps box-frame points to the world) and its ``half_extents`` ``(3,)``; metres, all in
+one frame (the world's). Batch with ``jax.vmap`` over any argument. The result has the inputs'
+promoted float dtype. A *margin* is signed: the clearance where positive, minus an overlap depth
+where negative.
+
+All closed form: no iteration, no branching on values. Values and gradients are finite
+everywhere, degenerate inputs included (zero-length, parallel and collinear segments, flat boxes).
+Each distance is a minimum over the closest points' parameters; these are solved on stop-gradient
+copies of the inputs and held fixed in the derivative, which by the envelope theorem is the exact
+gradient wherever the distance is positive and its closest pair unique (the box's penetration
+depth, a minimum at a kink, is differentiated through its minimizer instead). Where a distance is
+exactly 0 (touching, crossing) its gradient is 0, a subgradient at the distance's least value.
+Second derivatives leave out the closest points' motion: these kernels give gradients, not
+Hessians.
+
+Inside, a point is an ``(x, y, z)`` triple of scalars (``jaxvis._xla``'s rule 1), so that under
+``vmap`` a sample's arithmetic fuses into elementwise loops; the box's candidate points are short
+arrays along a last axis.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxvis._types import Array
+from jaxvis._xla import safe_sqrt
+
+__all__ = [
+    "box_signed_distance",
+    "capsule_box_margin",
+    "capsule_capsule_margin",
+    "capsule_sphere_margin",
+    "point_segment_distance",
+    "segment_box_margin",
+    "segment_capsule_margin",
+    "segment_segment_distance",
+    "segment_sphere_margin",
+]
+
+# --------------------------------------------------------------------------- triples
+
+
+def _floats(*xs):
+    """The inputs as arrays of their promoted float dtype (a Python scalar does not widen it)."""
+    dtype = jnp.result_type(*xs, 0.0)
+    return [jnp.asarray(x, dtype) for x in xs]
+
+
+def _limits(dtype):
+    """``(eps, floor)`` of a dtype: ``eps`` for the relative thresholds, and ``floor = sqrt(tiny)``,
+    the smallest divisor whose ``den ** -2`` (in a quotient's derivative) is finite."""
+    info = jnp.finfo(dtype)
+    return float(info.eps), float(info.tiny) ** 0.5
+
+
+def _xyz(v):
+    return v[..., 0], v[..., 1], v[..., 2]
+
+
+def _nograd(u):
+    return tuple(jax.lax.stop_gradient(c) for c in u)
+
+
+def _sub(u, v):
+    return u[0] - v[0], u[1] - v[1], u[2] - v[2]
+
+
+def _scale(k, u):
+    return k * u[0], k * u[1], k * u[2]
+
+
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _cross(u, v):
+    return u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
+
+
+def _recip(x, usable):
+    """``1 / x`` where ``usable``, else 0; the unused branch divides by 1, so that it has no
+    infinite value or derivative for ``jnp.where`` to turn into a NaN."""
+    return jnp.where(usable, 1.0 / jnp.where(usable, x, 1.0), 0.0)
+
+
+def _min(xs):
+    return functools.reduce(jnp.minimum, xs)
+
+
+def _max(xs):
+    return functools.reduce(jnp.maximum, xs)
+
+
+def _sum(xs):
+    return functools.reduce(lambda u, v: u + v, xs)
+
+
+# --------------------------------------------------------------------------- points and segments
+# The closest points' parameters come from stop-gradient copies (the envelope theorem, module
+# docstring): differentiated through, the clamps and branches made the derivative's program
+# compile ~4x slower for one segment pair, and run as slowly.
+
+
+def _point_segment_sq(p, a, b, dtype):
+    eps, _ = _limits(dtype)
+    d, w = _sub(b, a), _sub(p, a)
+    dn, wn = _nograd(d), _nograd(w)
+    dd = _dot(dn, dn)
+    # A segment shorter than eps times the problem's size is its first point: below rounding.
+    long = dd > eps**2 * (dd + _dot(wn, wn))
+    t = jnp.clip(_dot(wn, dn) * _recip(dd, long), 0.0, 1.0)
+    v = _sub(w, _scale(t, d))
+    return _dot(v, v)
+
+
+def _segment_segment_sq(p0, p1, q0, q1, dtype):
+    """Squared distance between segments ``p0 + s (p1 - p0)`` and ``q0 + t (q1 - q0)``: the
+    minimum of a convex quadratic over the unit square in ``(s, t)``, by the clamped closed form
+    (lines' closest points, clamp ``s``, best ``t`` for it, clamp ``t``, best ``s`` for that)."""
+    eps, floor = _limits(dtype)
+    d1, d2, r = _sub(p1, p0), _sub(q1, q0), _sub(p0, q0)
+    n1, n2, nr = _nograd(d1), _nograd(d2), _nograd(r)
+    # (s, t) do not change when all three vectors are scaled: solved at unit size, where each
+    # threshold below is relative to the problem (and no product under- or overflows).
+    k = 1.0 / jnp.sqrt(jnp.maximum(_dot(n1, n1) + _dot(n2, n2) + _dot(nr, nr), floor**2))
+    u1, u2, ur = _scale(k, n1), _scale(k, n2), _scale(k, nr)
+    a, e, b = _dot(u1, u1), _dot(u2, u2), _dot(u1, u2)
+    c, f = _dot(u1, ur), _dot(u2, ur)
+    n = _cross(u1, u2)
+    nn = _dot(n, n)  # = a e - b^2, without its cancellation for nearly parallel segments
+    p_point = a <= eps**2
+    q_point = e <= eps**2
+    # Parallel to working precision: every s is as good up to rounding, so s = 0 (then t, then s).
+    parallel = nn <= eps**2 * a * e
+    inv_a, inv_e = _recip(a, ~p_point), _recip(e, ~q_point)
+    s_lines = jnp.clip(_dot(n, _cross(u2, ur)) * _recip(nn, ~parallel), 0.0, 1.0)
+    s0 = jnp.where(p_point | q_point | parallel, 0.0, s_lines)
+    t_free = (b * s0 + f) * inv_e
+    t = jnp.clip(t_free, 0.0, 1.0)
+    # Where t was clamped (or Q is a point, t = 0), the best s for that t; else s0 stands.
+    s = jnp.where(q_point | (t != t_free), jnp.clip((b * t - c) * inv_a, 0.0, 1.0), s0)
+    w = _sub(r, _sub(_scale(t, d2), _scale(s, d1)))
+    return _dot(w, w)
+
+
+def point_segment_distance(p: Array, a: Array, b: Array) -> Array:
+    """Distance (m) from point ``p`` to segment ``[a, b]`` (all ``(3,)``, one frame).
+
+    A segment with ``a == b`` (or shorter than the dtype's eps times the problem's size) is the
+    point ``a``: finite value and gradient. Gradient 0 where ``p`` lies on the segment.
+    """
+    p, a, b = _floats(p, a, b)
+    return safe_sqrt(_point_segment_sq(_xyz(p), _xyz(a), _xyz(b), p.dtype))
+
+
+def segment_segment_distance(p0: Array, p1: Array, q0: Array, q1: Array) -> Array:
+    """Shortest distance (m) between segments ``[p0, p1]`` and ``[q0, q1]`` (all ``(3,)``).
+
+    Robust for parallel and collinear segments and for zero-length segments on either side or
+    both (then the point-segment or point-point distance). Gradient exact at positive distance
+    where the closest pair is unique (parallel overlapping segments, where it is not, are a kink:
+    the gradient is that of one closest pair); 0 where the segments touch or cross.
+    """
+    p0, p1, q0, q1 = _floats(p0, p1, q0, q1)
+    return safe_sqrt(_segment_segment_sq(_xyz(p0), _xyz(p1), _xyz(q0), _xyz(q1), p0.dtype))
+
+
+def segment_capsule_margin(p0: Array, p1: Array, c0: Array, c1: Array, radius) -> Array:
+    """``segment_segment_distance(p0, p1, c0, c1) - radius`` (m): the clearance between segment
+    ``[p0, p1]`` and the capsule of axis ``[c0, c1]``; negative where the segment enters it
+    (``-radius`` where it crosses the axis). A zero-length axis is a sphere."""
+    p0, p1, c0, c1, radius = _floats(p0, p1, c0, c1, radius)
+    return segment_segment_distance(p0, p1, c0, c1) - radius
+
+
+def segment_sphere_margin(p0: Array, p1: Array, centre: Array, radius) -> Array:
+    """``point_segment_distance(centre, p0, p1) - radius`` (m); negative inside the sphere."""
+    p0, p1, centre, radius = _floats(p0, p1, centre, radius)
+    return point_segment_distance(centre, p0, p1) - radius
+
+
+def capsule_capsule_margin(a0: Array, a1: Array, ra, b0: Array, b1: Array, rb) -> Array:
+    """Clearance (m) between capsules ``(axis [a0, a1], radius ra)`` and ``([b0, b1], rb)``:
+    ``segment_segment_distance - ra - rb``; negative where they overlap."""
+    a0, a1, ra, b0, b1, rb = _floats(a0, a1, ra, b0, b1, rb)
+    return segment_segment_distance(a0, a1, b0, b1) - ra - rb
+
+
+def capsule_sphere_margin(a0: Array, a1: Array, ra, centre: Array, rb) -> Array:
+    """Clearance (m) between the capsule ``([a0, a1], ra)`` and the sphere ``(centre, rb)``:
+    ``point_segment_distance(centre, a0, a1) - ra - rb``."""
+    a0, a1, ra, centre, rb = _floats(a0, a1, ra, centre, rb)
+    return point_segment_distance(centre, a0, a1) - ra - rb
+
+
+# --------------------------------------------------------------------------- boxes
+
+
+def _to_box(x, T):
+    """World point ``(3,)`` to the box frame (a triple): ``R^T (x - t)`` with ``R, t`` read from
+    ``T``. Array-wise, not 12 scalar entries: the derivative's program then has 3 slices of the
+    pose to transpose, not 12 (its compile time fell by a third)."""
+    y = jnp.sum(T[..., :3, :3] * (x - T[..., :3, 3])[..., :, None], axis=-2)
+    return _xyz(y)
+
+
+def _box_outside_sq(y, h):
+    """Squared distance from a box-frame point to the box (0 inside)."""
+    out = [jnp.maximum(jnp.abs(y[i]) - h[i], 0.0) for i in range(3)]
+    return _dot(out, out)
+
+
+def _box_depth_lines(y, h):
+    """``max_i |y_i| - h_i``: minus the distance to the nearest face for a point inside."""
+    return _max([jnp.abs(y[i]) - h[i] for i in range(3)])
+
+
+def box_signed_distance(x: Array, T_world_box: Array, half_extents: Array) -> Array:
+    """Signed distance (m) from world point ``x`` ``(3,)`` to the box ``(T_world_box,
+    half_extents)``: outside, the Euclidean distance to the box; inside, minus the distance to
+    the nearest face. Continuous and convex in ``x``; 0 on the surface.
+
+    The gradient in ``T_world_box`` is that of the formula ``R^T (x - t)`` in the matrix's
+    entries (project it onto SE(3)'s tangent space for a pose derivative).
+    """
+    x, T, h = _floats(x, T_world_box, half_extents)
+    y, hh = _to_box(x, T), _xyz(h)
+    return safe_sqrt(_box_outside_sq(y, hh)) + jnp.minimum(_box_depth_lines(y, hh), 0.0)
+
+
+# The six face lines. For face f = (axis i, sign s) the signed plane distance of a box-frame
+# point y is s y_i - h_i, so along y0 + t d it is the line a_f + b_f t with a_f = s y0_i - h_i and
+# b_f = s d_i. Per pair (f, g), the crossing num = den t has num = a_g - a_f, den = b_f - b_g:
+# num = sum_k _PAIR_Y[k] y0_k + _PAIR_H[k] h_k and den = -sum_k _PAIR_Y[k] d_k.
+_FACES = [(i, s) for i in range(3) for s in (1.0, -1.0)]
+_FACE_AXIS = np.array([[1.0 if i == k else 0.0 for i, _ in _FACES] for k in range(3)])  # (3, 6)
+_FACE_SIGN = np.array([s for _, s in _FACES])  # (6,)
+_PAIR_Y = np.zeros((3, 15))
+_PAIR_H = np.zeros((3, 15))
+for _n, ((_if, _sf), (_ig, _sg)) in enumerate(itertools.combinations(_FACES, 2)):
+    _PAIR_Y[_ig, _n] += _sg
+    _PAIR_Y[_if, _n] -= _sf
+    _PAIR_H[_ig, _n] -= 1.0
+    _PAIR_H[_if, _n] += 1.0
+# Per candidate of ``_depth_t`` (the ends t = 0 and 1, then the 15 crossings): an end's are 0.
+_CAND_Y = np.concatenate([np.zeros((3, 2)), _PAIR_Y], axis=1)
+_CAND_H = np.concatenate([np.zeros((3, 2)), _PAIR_H], axis=1)
+# The 26 sign patterns of a point outside the box: per axis below (-1), within (0) or above (+1)
+# its slab. _PATTERN_ON: the axis contributes to the distance; _PATTERN_SIDE: on which side.
+_PATTERNS = [p for p in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(p)]
+_PATTERN_SIDE = np.array(_PATTERNS).T  # (3, 26)
+_PATTERN_ON = np.abs(_PATTERN_SIDE)
+
+
+def _along(y0, d, t):
+    """The box-frame point ``y0 + t d`` (triples; ``t`` may be an array of candidates)."""
+    return tuple(y0[k] + d[k] * t for k in range(3))
+
+
+def _col(u):
+    """Per-instance scalars as columns against an axis of candidates."""
+    return tuple(c[..., None] for c in u)
+
+
+def _depth_t(y0, d, h, eps, floor):
+    """Where ``t -> max_i |y_i(t)| - h_i`` is least on ``[0, 1]`` (box frame, no gradient): as the
+    maximum of the six face lines it is convex and piecewise linear, so the least is at 0, 1 or
+    a crossing of two lines. Returns the winning candidate's index: 0 for t = 0, 1 for t = 1,
+    2 + n for crossing n (a pair of ``itertools.combinations(_FACES, 2)``)."""
+    y0c, dc, hc = _col(y0), _col(d), _col(h)
+    dtype = y0c[0].dtype
+    cy, ch = jnp.asarray(_PAIR_Y, dtype), jnp.asarray(_PAIR_H, dtype)
+    num = _sum([cy[k] * y0c[k] + ch[k] * hc[k] for k in range(3)])
+    den = -_sum([cy[k] * dc[k] for k in range(3)])
+    # Two lines of (nearly) equal slope have no crossing worth keeping: where it would be the
+    # least, the function is flat to within eps |d| there and a neighbouring candidate has it.
+    ok = jnp.abs(den) > jnp.maximum(eps * (jnp.abs(dc[0]) + jnp.abs(dc[1]) + jnp.abs(dc[2])), floor)
+    # Only crossings within [0, 1] count; the others become t = 0, which index 0 wins ties with.
+    within = ok & (num * den >= 0.0) & (jnp.abs(num) <= jnp.abs(den))
+    t = jnp.where(within, num, 0.0) / jnp.where(ok, den, 1.0)
+    ends = jnp.broadcast_to(jnp.asarray([0.0, 1.0], dtype), t.shape[:-1] + (2,))
+    t = jnp.concatenate([ends, t], axis=-1)
+    y = _along(y0c, dc, t)
+    return jnp.argmin(_max([jnp.abs(y[k]) - hc[k] for k in range(3)]), axis=-1)
+
+
+def _outside_t(y0, d, h, eps):
+    """Where the squared distance ``g(t)`` of ``y0 + t d`` to the box is least on ``[0, 1]`` (box
+    frame, no gradient). ``g = sum_i max(|y_i(t)| - h_i, 0)^2`` is a quadratic between the kinks
+    where a coordinate crosses a face plane, fixed by which side of its slab each coordinate is
+    on; so its least point is an end, a kink, or the stationary point of one of the 26 sign
+    patterns' quadratics. ``g`` is evaluated at all 34 and the least taken: no derivative's sign
+    is tested (one of those, at a kink, flipped by rounding in float32 and moved the point).
+    """
+    y0c, dc, hc = _col(y0), _col(d), _col(h)
+    dtype = y0c[0].dtype
+    size = dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2]
+    axis, sign = jnp.asarray(_FACE_AXIS, dtype), jnp.asarray(_FACE_SIGN, dtype)
+    ys, ds, hs = (_sum([axis[k] * u[k] for k in range(3)]) for u in (y0c, dc, hc))
+    ok = ds * ds > eps**2 * size
+    kinks = jnp.where(ok, sign * hs - ys, 0.0) / jnp.where(ok, ds, 1.0)
+    on, side = jnp.asarray(_PATTERN_ON, dtype), jnp.asarray(_PATTERN_SIDE, dtype)
+    num = -_sum([on[k] * dc[k] * (y0c[k] - side[k] * hc[k]) for k in range(3)])
+    den = _sum([on[k] * dc[k] * dc[k] for k in range(3)])
+    ok = den > eps**2 * size
+    stationary = jnp.where(ok, num, 0.0) / jnp.where(ok, den, 1.0)
+    ends = jnp.broadcast_to(jnp.asarray([0.0, 1.0], dtype), kinks.shape[:-1] + (2,))
+    t = jnp.clip(jnp.concatenate([ends, kinks, stationary], axis=-1), 0.0, 1.0)
+    best = jnp.argmin(_box_outside_sq(_along(y0c, dc, t), hc), axis=-1)
+    return jnp.take_along_axis(t, best[..., None], axis=-1)[..., 0]
+
+
+def segment_box_margin(p0: Array, p1: Array, T_world_box: Array, half_extents: Array) -> Array:
+    """Signed margin (m) between segment ``[p0, p1]`` and the oriented box ``(T_world_box,
+    half_extents)``: ``min over t in [0, 1] of box_signed_distance(p0 + t (p1 - p0))``.
+
+    So: where the segment misses the box, their Euclidean distance; where it passes through,
+    minus the penetration depth, the largest over the segment's points of the distance from the
+    point to the box's surface. Continuous across 0, convex in the segment's points, and more
+    negative the deeper the segment goes. ``p0 == p1`` gives ``box_signed_distance(p0)``.
+
+    Exact, not iterated (both minima over ``t`` are found among finitely many candidates, see
+    ``_depth_t`` and ``_outside_t``): against a dense-sampling reference refined to ~1e-15 m,
+    within 4e-15 m over 2048 random cases at unit scale in float64 (the tests check 1e-13 m), and
+    float32 within 3e-7 m of float64 (``tests/scene/test_geometry.py``).
+    The gradient is exact away from kinks: the outside distance's by the envelope theorem (its
+    ``t`` held fixed), the depth's through the crossing's ``t``, which moves with the inputs.
+    Gradient in ``T_world_box`` as for ``box_signed_distance``.
+    """
+    p0, p1, T, h = _floats(p0, p1, T_world_box, half_extents)
+    dtype = p0.dtype
+    eps, floor = _limits(dtype)
+    y0, y1, hh = _to_box(p0, T), _to_box(p1, T), _xyz(h)
+    d = _sub(y1, y0)
+    n0, nd, nh = _nograd(y0), _nograd(d), _nograd(hh)
+
+    # Inside: the winning crossing's t again, now with its gradient (at a crossing the depth's
+    # least point is a kink in t, where holding t fixed would give a wrong gradient).
+    best = _depth_t(n0, nd, nh, eps, floor)
+    # (A gather of the winner's coefficients: a one-hot sum per coefficient was a reduction that
+    # re-ran the whole candidate search in its loop, 2x slower.)
+    cy = [jnp.asarray(_CAND_Y[k], dtype)[best] for k in range(3)]
+    ch = [jnp.asarray(_CAND_H[k], dtype)[best] for k in range(3)]
+    num = _sum([cy[k] * y0[k] + ch[k] * hh[k] for k in range(3)])
+    den = -_dot(cy, d)
+    crossing = best >= 2  # then |den| > floor: the quotient's derivative is finite
+    t_in = jnp.where(crossing, num / jnp.where(crossing, den, 1.0), jnp.where(best == 1, 1.0, 0.0))
+    y = _along(y0, d, t_in)
+    depth = _max([jnp.abs(y[k]) - hh[k] for k in range(3)])
+
+    # Outside: the Euclidean distance at its least point, held fixed in the derivative.
+    y = _along(y0, d, _outside_t(n0, nd, nh, eps))
+    # depth < 0 exactly where the segment enters the box's interior; elsewhere the least signed
+    # distance is the Euclidean one (both are 0 where the segment touches the surface).
+    return jnp.where(depth < 0.0, depth, safe_sqrt(_box_outside_sq(y, hh)))
+
+
+def capsule_box_margin(a0: Array, a1: Array, ra, T_world_box: Array, half_extents: Array) -> Array:
+    """``segment_box_margin(a0, a1, T_world_box, half_extents) - ra`` (m): the clearance between
+    the capsule ``([a0, a1], ra)`` and the box; negative where they overlap."""
+    a0, a1, ra, T, h = _floats(a0, a1, ra, T_world_box, half_extents)
+    return segment_box_margin(a0, a1, T, h) - ra

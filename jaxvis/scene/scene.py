@@ -1,0 +1,129 @@
+"""A workcell: obstacles (boxes, spheres, capsules, posed in the base frame) and a table top,
+and the margins between them and a segment or a capsule (a sight line, a link).
+
+``Scene`` is a pytree: every number is a traced leaf (a sweep of positions or sizes reuses
+one executable), the counts are the leaves' shapes. ``Scene.create`` validates at the host
+edge and names the field it refuses. The margins are the least over every obstacle of
+``scene.geometry``'s signed distances (m): negative where the segment enters an obstacle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxvis._types import Array
+from jaxvis.kinematics.se3 import check_transform
+from jaxvis.scene import geometry
+
+#: Margin (m) reported where a scene has nothing to be near: larger than any cell.
+FAR_M = 1e3
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["box_poses", "box_half_extents", "sphere_centres", "sphere_radii", "capsule_ends",
+                 "capsule_radii", "table_z"],
+    meta_fields=[],
+)
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """Obstacles in the base frame (m): ``box_poses`` ``(B, 4, 4)`` (``T_base_box``, the box
+    centred on its frame) with ``box_half_extents`` ``(B, 3)``; ``sphere_centres`` ``(S, 3)``,
+    ``sphere_radii`` ``(S,)``; ``capsule_ends`` ``(C, 2, 3)``, ``capsule_radii`` ``(C,)``; the
+    table top at height ``table_z`` (``()``; ``-inf``: no table), everything below it solid."""
+
+    box_poses: Array
+    box_half_extents: Array
+    sphere_centres: Array
+    sphere_radii: Array
+    capsule_ends: Array
+    capsule_radii: Array
+    table_z: Array
+
+    @staticmethod
+    def create(boxes=(), spheres=(), capsules=(), table_z=None, dtype=None) -> Scene:
+        """``boxes``: ``(T_base_box (4, 4), size (3,) m)`` pairs (full edge lengths);
+        ``spheres``: ``(centre (3,), radius)``; ``capsules``: ``(end0 (3,), end1 (3,), radius)``;
+        ``table_z``: the table top's height (m), or ``None`` for none. ``ValueError`` naming
+        the entry for anything malformed."""
+        dt = np.dtype(dtype or jnp.zeros(()).dtype)
+        poses, halves = [], []
+        for i, box in enumerate(boxes):
+            if len(box) != 2:
+                raise ValueError(f"scene.boxes[{i}]: need (T_base_box, size), got {len(box)} items")
+            poses.append(check_transform(f"scene.boxes[{i}] pose", box[0]))
+            size = np.broadcast_to(np.asarray(box[1], float), (3,))
+            if not (np.all(np.isfinite(size)) and np.all(size > 0)):
+                raise ValueError(f"scene.boxes[{i}] size: need 3 finite edge lengths > 0 m, got {box[1]!r}")
+            halves.append(size / 2)
+        centres, radii = [], []
+        for i, sphere in enumerate(spheres):
+            c, r = np.asarray(sphere[0], float), float(sphere[1])
+            if c.shape != (3,) or not np.all(np.isfinite(c)):
+                raise ValueError(f"scene.spheres[{i}] centre: need 3 finite numbers (m), got {sphere[0]!r}")
+            if not (np.isfinite(r) and r > 0):
+                raise ValueError(f"scene.spheres[{i}] radius: need a finite radius > 0 m, got {sphere[1]!r}")
+            centres.append(c)
+            radii.append(r)
+        ends, c_radii = [], []
+        for i, cap in enumerate(capsules):
+            try:
+                e = np.asarray([np.asarray(cap[0], float), np.asarray(cap[1], float)])
+            except ValueError:
+                e = np.zeros(0)
+            r = float(cap[2])
+            if e.shape != (2, 3) or not np.all(np.isfinite(e)):
+                raise ValueError(f"scene.capsules[{i}] ends: need two points of 3 finite numbers (m), got {cap[:2]!r}")
+            if not (np.isfinite(r) and r > 0):
+                raise ValueError(f"scene.capsules[{i}] radius: need a finite radius > 0 m, got {cap[2]!r}")
+            ends.append(e)
+            c_radii.append(r)
+        if table_z is not None and not np.isfinite(float(table_z)):
+            raise ValueError(f"scene.table_z: need a finite height (m) or None, got {table_z!r}")
+
+        def arr(x, shape):
+            return jnp.asarray(np.asarray(x, dt).reshape(shape))
+
+        return Scene(box_poses=arr(poses, (-1, 4, 4)), box_half_extents=arr(halves, (-1, 3)),
+                     sphere_centres=arr(centres, (-1, 3)), sphere_radii=arr(radii, (-1,)),
+                     capsule_ends=arr(ends, (-1, 2, 3)), capsule_radii=arr(c_radii, (-1,)),
+                     table_z=jnp.asarray(-np.inf if table_z is None else float(table_z), dt))
+
+    @property
+    def n_obstacles(self) -> int:
+        return self.box_poses.shape[0] + self.sphere_centres.shape[0] + self.capsule_ends.shape[0]
+
+
+def _least(values: list, like) -> Array:
+    out = jnp.full(jnp.shape(like), FAR_M, jnp.result_type(like))
+    for v in values:
+        out = jnp.minimum(out, jnp.min(v) if jnp.ndim(v) else v)
+    return out
+
+
+def segment_margin(scene: Scene, a: Array, b: Array) -> Array:
+    """Least signed margin ``()`` m between the segment ``a -> b`` ``(3,)`` and the obstacles
+    (the table not included: a sight line may pass over it); ``FAR_M`` for none."""
+    parts = []
+    if scene.box_poses.shape[0]:
+        parts.append(jax.vmap(lambda T, h: geometry.segment_box_margin(a, b, T, h))(scene.box_poses,
+                                                                                  scene.box_half_extents))
+    if scene.sphere_centres.shape[0]:
+        parts.append(jax.vmap(lambda c, r: geometry.segment_sphere_margin(a, b, c, r))(scene.sphere_centres,
+                                                                                     scene.sphere_radii))
+    if scene.capsule_ends.shape[0]:
+        parts.append(jax.vmap(lambda e, r: geometry.segment_capsule_margin(a, b, e[0], e[1], r))(scene.capsule_ends,
+                                                                                               scene.capsule_radii))
+    return _least(parts, a[0])
+
+
+def capsule_margin(scene: Scene, a: Array, b: Array, radius) -> Array:
+    """Least clearance ``()`` m of the capsule ``a -> b`` ``(3,)`` of ``radius`` to the
+    obstacles and the table top (whose margin is the capsule's lowest point's height above it)."""
+    table = jnp.minimum(a[2], b[2]) - radius - scene.table_z
+    return jnp.minimum(segment_margin(scene, a, b) - radius, table)
