@@ -23,7 +23,6 @@ from jaxvis.figures import animation, image
 from jaxvis.figures import image as figures
 from jaxvis.figures.animation import write_animation
 from jaxvis.figures.plan import write_plan_figure
-from jaxvis.figures.trajectory import trajectory
 from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
 from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
 from jaxvis.studies.runner import COMPUTE_BLOCK
@@ -222,9 +221,8 @@ def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None
 
         matplotlib.use("Agg")
         name = "refined" if final is not p else "planned"
-        tr = trajectory(robot, cam, scenario, final, cfg)
         if figure:
-            out["figure"] = str(write_plan_figure(figure, robot, cam, scenario, final, cfg, trajectory_=tr, title=what))
+            out["figure"] = str(write_plan_figure(figure, robot, cam, scenario, final, cfg, title=what))
             print(f"\nfigure ({name} plan): {out['figure']}")
         if animate:
             film = write_animation(animate, robot, cam, scenario, final, cfg, speed=speed, max_frames=max_frames,
