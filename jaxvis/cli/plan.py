@@ -20,7 +20,6 @@ from jaxvis.batch.pool import built_once
 from jaxvis.batch.refine import refine_batch
 from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_config, scenario
 from jaxvis.figures import animation, image
-from jaxvis.figures import image as figures
 from jaxvis.figures.animation import write_animation
 from jaxvis.figures.plan import write_plan_figure
 from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
@@ -220,7 +219,7 @@ def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None
         import matplotlib
 
         matplotlib.use("Agg")
-        name = "refined" if final is not p else "planned"
+        name = "refined" if "refined" in out and out["refined"]["changed"] else "planned"
         if figure:
             out["figure"] = str(write_plan_figure(figure, robot, cam, scenario, final, cfg, title=what))
             print(f"\nfigure ({name} plan): {out['figure']}")
@@ -256,9 +255,9 @@ def write_figure(robot, cam, scenario, cfg, record: dict, path) -> Path:
         if not d["q"]:
             ax.set_title(f"{name}: {d['status']}")
             continue
-        q, nodes = figures.waypoint_path(np.asarray(d["q"]))
-        uv, z = figures.image_path(robot, cam, scenario, q)
-        figures.draw_image(ax, cam, uv, z, cfg.border_px,
+        q, nodes = image.waypoint_path(np.asarray(d["q"]))
+        uv, z = image.image_path(robot, cam, scenario, q)
+        image.draw_image(ax, cam, uv, z, cfg.border_px,
                            f"{name}: {d['waypoints']} waypoint(s), least margin {d['min_margin_px']:.1f} px", nodes)
     axes[0][0].legend(fontsize=7, loc="lower right")
-    return figures.save(fig, path)
+    return image.save(fig, path)

@@ -326,6 +326,6 @@ def test_jaxvis_plan_on_a_study_task_refines_and_certifies(reference, tmp_path, 
 
     with Image.open(gif) as im:  # the refined plan moving, at half speed
         assert im.n_frames == d["animation"]["frames"] > 2 and d["animation"]["played_at"] == pytest.approx(0.5)
-    assert f"animation (refined plan): {gif}" in text
+    assert f"animation ({'refined' if d['refined']['changed'] else 'planned'} plan): {gif}" in text
     assert main(["plan", "--study", str(out)]) == 2  # no --id
     assert "--id" in capsys.readouterr().err
