@@ -90,7 +90,7 @@ def plan_figure(robot, cam, scenario, plan, cfg=None, *, scene=None, index: int 
     text = describe(tr) if title is None else f"{title}\n{describe(tr)}"
     fig.suptitle(text, fontsize=10)
     # Room for the title's lines above the panels' own titles.
-    fig.subplots_adjust(left=0.0, right=0.98, bottom=0.07, top=0.92 - 0.045 * text.count("\n"), wspace=0.05)
+    fig.subplots_adjust(left=0.0, right=0.98, bottom=0.07, top=0.90 - 0.06 * text.count("\n"), wspace=0.05)
     return fig, (ax3, axi)
 
 
