@@ -16,7 +16,7 @@ import numpy as np
 
 from jaxvis.analysis.execution import execute, has_path, plan_scheme
 from jaxvis.batch.compile_cache import Program
-from jaxvis.batch.pool import built_once
+from jaxvis.batch.pool import built_once, take
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.status import Method, Status
@@ -185,12 +185,6 @@ def _workcell(scene, arm, arm_wp, points, radius):
     return occ, jax.vmap(links)(arm), jax.vmap(links)(arm_wp)
 
 
-def _one(tree, index):
-    if index is None:
-        return tree
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[index], tree)
-
-
 def _as(tree, dtype):
     return jax.tree_util.tree_map(
         lambda x: np.asarray(x, dtype) if np.issubdtype(np.asarray(x).dtype, np.floating) else np.asarray(x), tree)
@@ -211,7 +205,8 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
     cfg = PlanConfig() if cfg is None else cfg
     if not isinstance(plan, Plan):
         raise TypeError(f"plan: need a jaxvis Plan (from jv.plan or jv.plan_batch), got {type(plan).__name__}")
-    plan, scenario = _one(plan, index), _one(scenario, index)
+    if index is not None:
+        plan, scenario = take(plan, index), take(scenario, index)
     if np.ndim(plan.status) != 0:
         raise ValueError(f"plan: a batch of {np.shape(plan.status)[0]} plans; pick one with index=")
     path = has_path(plan)
@@ -230,8 +225,7 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
     fn = built_once(("figures", "execute", scheme, frames), lambda: Program(
         f"figures.execute({scheme}, {frames})",
         lambda r, c, sc, p, g, speed, fps: execute(r, c, sc, p, g, scheme, frames, speed, fps)))
-    ex = jax.tree_util.tree_map(lambda x: np.asarray(x, float) if np.issubdtype(np.asarray(x).dtype, np.floating)
-                                else np.asarray(x), fn(robot, cam, scenario, plan, cfg, float(speed), fps))
+    ex = _as(fn(robot, cam, scenario, plan, cfg, float(speed), fps), np.float64)
     F = int(ex.valid.sum())
     K = int(plan.n_waypoints) + 2
     arm, joint_index = _drawn_arm(robot, ex.joint_frames[:F], ex.T_base_flange[:F], ex.T_base_cam[:F])

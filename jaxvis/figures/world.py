@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxvis.vision.target import BOX_EDGES, box_vertices
+
 #: Colours: the start, the waypoints, the goal, the moving arm, a violation.
 START, WAYPOINT, GOAL, ARM, BAD = "tab:green", "tab:orange", "0.15", "tab:blue", "tab:red"
 #: Drawn width of a link (points): a capsule seen from afar.
@@ -101,13 +103,11 @@ HIDDEN = "magenta"
 
 
 def _box_lines(T: np.ndarray, half: np.ndarray) -> np.ndarray:
-    corners = np.array([[(i >> 0) & 1, (i >> 1) & 1, (i >> 2) & 1] for i in range(8)], float) * 2 - 1
-    p = (corners * half) @ T[:3, :3].T + T[:3, 3]
+    """A posed box's 12 edges as one NaN-separated polyline (``box_vertices``' order)."""
+    p = np.asarray(box_vertices(np.zeros(3), 2 * np.asarray(half)), float) @ T[:3, :3].T + T[:3, 3]
     parts = []
-    for i in range(8):
-        for j in range(i + 1, 8):
-            if bin(i ^ j).count("1") == 1:
-                parts += [p[[i, j]], np.full((1, 3), np.nan)]
+    for i, j in BOX_EDGES:
+        parts += [p[[i, j]], np.full((1, 3), np.nan)]
     return np.vstack(parts)
 
 
