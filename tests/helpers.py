@@ -334,3 +334,159 @@ def np_project_distorted(model: str, coeffs, K, P) -> np.ndarray:
         yd = b * radial + p1 * (r2 + 2 * b**2) + 2 * p2 * a * b
     K = np.asarray(K, float)
     return np.stack([K[0, 0] * xd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=-1)
+
+
+# --------------------------------------------------------------------------- distances (NumPy)
+# A segment's distance to a convex set, sampled densely along its parameter and refined by
+# ternary search (the function is convex there); point-segment and point-box distances written
+# another way than the kernels (perpendicular foot; clamping in the frame of ``inv(T)``).
+
+
+def ref_point_segment(p, a, b):
+    """Distance from ``p`` to ``[a, b]`` (broadcast over leading axes): the perpendicular distance
+    where the foot falls inside, else the nearer endpoint's."""
+    d = b - a
+    length = np.linalg.norm(d, axis=-1)
+    u = d / np.where(length > 0, length, 1.0)[..., None]
+    along = np.sum((p - a) * u, axis=-1)
+    perp = np.linalg.norm(np.cross(p - a, u), axis=-1)
+    ends = np.minimum(np.linalg.norm(p - a, axis=-1), np.linalg.norm(p - b, axis=-1))
+    return np.where((length > 0) & (along > 0) & (along < length), perp, ends)
+
+
+def ref_to_box(x, T):
+    """World points to the box frame by ``inv(T)`` in homogeneous coordinates."""
+    xh = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1)
+    return np.einsum("...ij,...j->...i", np.linalg.inv(T), xh)[..., :3]
+
+
+def ref_box_sd_local(y, h):
+    """Signed distance of box-frame points: outside, the distance to the clamped point; inside,
+    minus the distance to the nearest face."""
+    # (Per coordinate, not reductions over an axis of 3: numpy is ~4x faster so.)
+    ys, hs = [y[..., i] for i in range(3)], [h[..., i] for i in range(3)]
+    off = [yi - np.clip(yi, -hi, hi) for yi, hi in zip(ys, hs)]
+    outside = np.sqrt(off[0] ** 2 + off[1] ** 2 + off[2] ** 2)
+    room = [hi - np.abs(yi) for yi, hi in zip(ys, hs)]  # to the faces of each slab
+    inside = (room[0] >= 0) & (room[1] >= 0) & (room[2] >= 0)
+    return np.where(inside, -np.minimum(np.minimum(room[0], room[1]), room[2]), outside)
+
+
+def ref_box_sd(x, T, h):
+    return ref_box_sd_local(ref_to_box(x, T), h)
+
+
+def _ternary(f, lo, hi, iters=100):
+    """Least value of ``f`` (convex in ``t``; vectorized over cases) on ``[lo, hi]``."""
+    for _ in range(iters):
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        left = f(m1) <= f(m2)
+        lo, hi = np.where(left, lo, m1), np.where(left, m2, hi)
+    return f((lo + hi) / 2)
+
+
+def ref_min_along(f_pts, p0, p1, samples):
+    """``min over t of f(p0 + t (p1 - p0))`` for ``f`` convex: ``(grid, refined)``, the least of
+    ``samples`` evenly spaced values and that refined by ternary search around it. ``f_pts(pts,
+    grid)`` takes ``(n, samples, 3)`` points where ``grid``, else ``(n, 3)``."""
+    t = np.linspace(0.0, 1.0, samples)
+    grid_vals = f_pts(p0[:, None] + t[None, :, None] * (p1 - p0)[:, None], True)
+    k = np.argmin(grid_vals, axis=1)
+    lo, hi = t[np.maximum(k - 1, 0)], t[np.minimum(k + 1, samples - 1)]
+    refined = _ternary(lambda s: f_pts(p0 + s[:, None] * (p1 - p0), False), lo, hi)
+    return grid_vals.min(axis=1), refined
+
+
+def ref_segment_segment(p0, p1, q0, q1, samples=2001):
+    def f(pts, grid):
+        return ref_point_segment(pts, q0[:, None] if grid else q0, q1[:, None] if grid else q1)
+
+    return ref_min_along(f, p0, p1, samples)
+
+
+def ref_segment_box(p0, p1, T, h, samples=20001):
+    # In the box frame, where the segment is still a segment (the map is affine).
+    y0, y1 = ref_to_box(p0, T), ref_to_box(p1, T)
+
+    def f(pts, grid):
+        return ref_box_sd_local(pts, h[:, None] if grid else h)
+
+    return ref_min_along(f, y0, y1, samples)
+
+
+def np_body_segments(robot: jv.Robot, q, T_ee_cam):
+    """The arm's body in the world frame, from ``np_dh_frames``: ``(ends (K, 2, 3), body (K,))``
+    per link segment (the ``d`` and ``a`` legs of a DH link; a chain's offset), the flange leg and
+    the camera mount, and the camera pose ``(4, 4)``. The rules of ``jaxvis.scene.body``: body k
+    is the link joint k moves; a modified table's ``a`` leg is on the previous link."""
+    F = np_dh_frames(robot, q)
+    segs, body = [], []
+    for i in range(robot.n):
+        o, x, z, end = F[i][:3, 3], F[i][:3, 0], F[i][:3, 2], F[i + 1][:3, 3]
+        if robot.convention == "standard":
+            corner = o + float(np.asarray(robot.d)[i]) * z
+            segs += [(o, corner), (corner, end)]
+            body += [i + 1, i + 1]
+        elif robot.convention == "modified":
+            joint = o + float(np.asarray(robot.a)[i]) * x
+            segs += [(o, joint), (joint, end)]
+            body += [max(i, 1), i + 1]
+        else:
+            segs.append((o, end))
+            body.append(max(i, 1))
+    T_flange = F[-1] @ np.asarray(robot.T_tool, float)
+    T_cam = T_flange @ np.asarray(T_ee_cam, float)
+    segs += [(F[-1][:3, 3], T_flange[:3, 3]), (T_flange[:3, 3], T_cam[:3, 3])]
+    body += [robot.n, robot.n]
+    return np.asarray(segs, float), np.asarray(body), T_cam
+
+
+def _np_least(p0, p1, scene, radius, samples):
+    """Per segment ``(K, 2)`` ends the least margin (m) to the scene's obstacles minus ``radius``."""
+    K = p0.shape[0]
+    out = np.full(K, np.inf)
+    for T, h in zip(np.asarray(scene.box_poses, float), np.asarray(scene.box_half_extents, float)):
+        out = np.minimum(out, ref_segment_box(p0, p1, np.broadcast_to(T, (K, 4, 4)), np.broadcast_to(h, (K, 3)),
+                                              samples)[1])
+    for c, r in zip(np.asarray(scene.sphere_centres, float), np.asarray(scene.sphere_radii, float)):
+        out = np.minimum(out, ref_point_segment(np.broadcast_to(c, (K, 3)), p0, p1) - r)
+    for e, r in zip(np.asarray(scene.capsule_ends, float), np.asarray(scene.capsule_radii, float)):
+        out = np.minimum(out, ref_segment_segment(p0, p1, np.broadcast_to(e[0], (K, 3)), np.broadcast_to(e[1], (K, 3)),
+                                                  samples)[1] - r)
+    return out - radius
+
+
+def np_workcell_margins(robot: jv.Robot, T_ee_cam, T_base_obj, points_obj, scene, q, trim=1e-3, samples=2001):
+    """``(occlusion_m, clearance_m)`` at ``q`` in float64 numpy, in the world frame, from the
+    definitions in ``jaxvis.scene.margins``' notes (sight lines trimmed by ``trim`` at both ends;
+    the first link not against the table)."""
+    segs, body, T_cam = np_body_segments(robot, q, T_ee_cam)
+    n = robot.n
+    r_all = np.broadcast_to(np.asarray(scene.link_radius_m, float), (n,))
+    radius = r_all[body - 1]
+    pts = np.asarray(points_obj, float) @ np.asarray(T_base_obj, float)[:3, :3].T + np.asarray(T_base_obj, float)[:3, 3]
+    c = T_cam[:3, 3]
+    u = (pts - c) / np.linalg.norm(pts - c, axis=1, keepdims=True)
+    a, b = c + trim * u, pts - trim * u
+    occ = _np_least(a, b, scene, 0.0, samples)
+    if scene.self_occlusion:
+        for (e0, e1), r in zip(segs[body < n], radius[body < n]):
+            N = a.shape[0]
+            occ = np.minimum(occ, ref_segment_segment(a, b, np.broadcast_to(e0, (N, 3)), np.broadcast_to(e1, (N, 3)),
+                                                      samples)[1] - r)
+    w, h, length = np.asarray(scene.camera_size_m, float)
+    cam_seg = np.array([[c, c - length * T_cam[:3, 2]]])
+    ends = np.concatenate([segs, cam_seg])
+    rad = np.concatenate([radius, [0.5 * np.hypot(w, h)]])
+    on_table = np.concatenate([body > 1, [True]])
+    clear = _np_least(ends[:, 0], ends[:, 1], scene, rad, samples)
+    table = np.minimum(ends[:, 0, 2], ends[:, 1, 2]) - float(scene.table_z) - rad
+    clear = np.where(on_table, np.minimum(clear, table), clear)
+    if scene.target_is_obstacle:
+        lo, hi = np.asarray(points_obj, float).min(0), np.asarray(points_obj, float).max(0)
+        T_box = np.asarray(T_base_obj, float) @ np_trans(*((lo + hi) / 2))
+        K = ends.shape[0]
+        tb = ref_segment_box(ends[:, 0], ends[:, 1], np.broadcast_to(T_box, (K, 4, 4)),
+                             np.broadcast_to((hi - lo) / 2, (K, 3)), samples)[1]
+        clear = np.minimum(clear, tb - rad)
+    return float(occ.min()), float(clear.min() - float(scene.clearance_m))

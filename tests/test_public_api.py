@@ -16,7 +16,7 @@ import jaxvis as jv
 
 ROOT = pathlib.Path(jv.__file__).parent
 #: The pipeline, in order: a folder may import only itself and the folders before it.
-LAYERS = ("_types", "_xla", "kinematics", "vision", "motion", "planning", "scene", "analysis", "batch", "figures", "paper", "studies",
+LAYERS = ("_types", "_xla", "kinematics", "vision", "scene", "motion", "planning", "analysis", "batch", "figures", "paper", "studies",
           "bench", "cli")
 
 

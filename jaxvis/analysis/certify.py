@@ -28,6 +28,17 @@ margin falls by at most ``max(fx, fy) G hypot(dx, dy)``; an end margin above tha
 the interval. (A negative ``lower_bound_px`` is then no longer a bound: past the valid radius
 the folded pixels can be anywhere.)
 
+With a scene (``Scenario.scene``) the workcell's margins are certified the same way. No point
+of the arm's body (its link capsules' axes, the camera body's) is farther than ``L_j`` plus the
+camera body's length from joint ``j``'s axis, so over an interval it moves at most
+``D = sum_j delta_j (L_j + length)`` (an arc is longer than its chord). Distances between
+segments change by at most the largest displacement of their points, and the obstacles, the
+table and the target stand still, so the clearance over the interval is at least its value at
+an end minus ``D``; a sight line's start (the camera centre, ``SIGHT_TRIM_M`` along the line)
+moves at most ``2 D``, its end not at all, so the occlusion margin falls by at most ``3 D``
+(``2 D`` for the line, ``D`` for a link that may block it). The certified bound is then the
+binding margin's (``scene.margins``: the pixel bound, and the scene bounds at 1 px per mm).
+
 Every step is an inequality (triangle inequality, ``|R - I| <= angle``), so a certificate is a
 proof for the exact path, up to floating-point rounding of the terms (computed in the
 scenario's dtype; the tests check it against 100x denser sampling).
@@ -47,6 +58,7 @@ from jaxvis.motion.profiles import dense_s
 from jaxvis.planning.direct import segment
 from jaxvis.planning.problem import PlanConfig
 from jaxvis.planning.status import Status
+from jaxvis.scene import margins as cell
 from jaxvis.vision.camera import MIN_DEPTH_M, Camera, distortion_gain_within, point_margin
 
 
@@ -107,19 +119,29 @@ def _end_bound(cam, p, m, r, delta, L):
     return jnp.where(ok, m - dm, -jnp.inf)
 
 
-def _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, border_px):
-    """Lower bound ``(S-1,)`` on the margin over each interval between the rows of ``qs``."""
+def _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, border_px, view=None):
+    """Lower bound ``(S-1,)`` on the margin over each interval between the rows of ``qs``, and
+    the samples' margins ``(S,)`` (with a scene ``view``: the binding margins, module notes)."""
     p, m, r = jax.vmap(lambda q: _state(robot, cam, T_ee_cam, X_world, q, border_px))(qs)
     delta = jnp.abs(qs[1:] - qs[:-1])
     left = jax.vmap(lambda *a: _end_bound(cam, *a, L))(p[:-1], m[:-1], r[:-1], delta)
     right = jax.vmap(lambda *a: _end_bound(cam, *a, L))(p[1:], m[1:], r[1:], delta)
-    return jnp.min(jnp.maximum(left, right), axis=-1), jnp.min(m, axis=-1)
+    bound, m_samples = jnp.min(jnp.maximum(left, right), axis=-1), jnp.min(m, axis=-1)
+    if view is None or view.scene is None:
+        return bound, m_samples
+    ms = jax.vmap(lambda q: cell.margins_at(robot, cam, view, q, border_px))(qs)
+    D = jnp.sum(delta * (L + view.scene.camera_size_m[2]), axis=-1)  # (S-1,) m: any body point's travel
+    occ = jnp.maximum(ms.occlusion_m[:-1], ms.occlusion_m[1:]) - 3 * D
+    clr = jnp.maximum(ms.clearance_m[:-1], ms.clearance_m[1:]) - D
+    bound = jnp.minimum(bound, cell.PX_PER_M * jnp.minimum(occ, clr))
+    return bound, jnp.minimum(m_samples, cell.PX_PER_M * jnp.minimum(ms.occlusion_m, ms.clearance_m))
 
 
 def certify_segment(robot: Robot, cam: Camera, T_ee_cam: Array, T_base_obj: Array, points_obj: Array,
                     q0: Array, q1: Array, scheme: str, cfg: PlanConfig, budget: int = 64,
-                    split: int = 4) -> Certificate:
-    """Certify one joint-space segment ``q0 -> q1`` sampled at ``cfg.samples`` points.
+                    split: int = 4, scene=None) -> Certificate:
+    """Certify one joint-space segment ``q0 -> q1`` sampled at ``cfg.samples`` points (with a
+    ``scene``, its occlusion and clearance too: the margins are then the binding ones).
 
     Up to ``budget`` (static) failing intervals, the worst first, are split into ``split``
     (static) sub-intervals each and certified again; the segment is certified when every
@@ -128,15 +150,18 @@ def certify_segment(robot: Robot, cam: Camera, T_ee_cam: Array, T_base_obj: Arra
     if scheme == "cartesian":
         raise ValueError("certify: the cartesian scheme is not monotone in joint space; certify joint schemes only")
     X_world = se3.transform_points(jnp.asarray(T_base_obj), jnp.asarray(points_obj))
-    return _certify(robot, cam, T_ee_cam, X_world, q0, q1, segment(robot, scheme, q0, q1, cfg), cfg, budget, split)
+    view = None if scene is None else cell.prepare(robot, T_ee_cam, T_base_obj, points_obj, scene)
+    return _certify(robot, cam, T_ee_cam, X_world, q0, q1, segment(robot, scheme, q0, q1, cfg), cfg, budget, split,
+                    view)
 
 
-def _certify(robot, cam, T_ee_cam, X_world, q0, q1, seg, cfg: PlanConfig, budget: int, split: int) -> Certificate:
+def _certify(robot, cam, T_ee_cam, X_world, q0, q1, seg, cfg: PlanConfig, budget: int, split: int,
+             view=None) -> Certificate:
     L = lever_bounds(robot, T_ee_cam)
     q_at_s = lambda s: seg.at(q0, q1, s)
     s = dense_s(cfg.samples, q0.dtype)
     qs = jax.vmap(q_at_s)(s)
-    bound, m_samples = _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, cfg.border_px)
+    bound, m_samples = _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, cfg.border_px, view)
     failing = bound < 0
     n_fail = jnp.sum(failing.astype(jnp.int32))
     budget = min(budget, cfg.samples - 1)
@@ -145,7 +170,7 @@ def _certify(robot, cam, T_ee_cam, X_world, q0, q1, seg, cfg: PlanConfig, budget
 
     def refine(k):
         sub = s[k] + t * (s[k + 1] - s[k])
-        b, _ = _interval_bounds(robot, cam, T_ee_cam, X_world, L, jax.vmap(q_at_s)(sub), cfg.border_px)
+        b, _ = _interval_bounds(robot, cam, T_ee_cam, X_world, L, jax.vmap(q_at_s)(sub), cfg.border_px, view)
         return jnp.min(b)
 
     refined = jax.vmap(refine)(worst)
@@ -171,6 +196,7 @@ def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, bud
     direct Cartesian move cannot be certified and reads uncertified.
     """
     X_world = se3.transform_points(scenario.T_base_obj(robot), jnp.asarray(scenario.points_obj))
+    view = cell.scenario_view(robot, scenario)
     wp = jnp.asarray(plan.waypoints)
     S = wp.shape[0] - 1 if segments is None else int(segments)
     wp = wp[: S + 1]
@@ -184,7 +210,7 @@ def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, bud
         # Every scheme's timing (cheap: no kinematics), the plan's selected, one certification.
         segs = [segment(robot, name, qa, qb, cfg) for name in names]
         seg = jax.tree_util.tree_map(lambda *x: jnp.stack(x)[k], *segs)
-        c = _certify(robot, cam, scenario.T_ee_cam, X_world, qa, qb, seg, cfg, budget, split)
+        c = _certify(robot, cam, scenario.T_ee_cam, X_world, qa, qb, seg, cfg, budget, split, view)
         return c._replace(certified=c.certified & ~cartesian)
 
     c = jax.vmap(one)(wp[:-1], wp[1:])

@@ -23,6 +23,11 @@ replaces it passes the exact check (``RefineConfig.drop``: by default with at le
 original plan's margin, so fewer configurations for the controller and still no smaller
 margin than before; or with any margin >= 0, for the fewest waypoints).
 
+With a scene (``Scenario.scene``) the margin is the binding one (``scene.margins``: the pixel
+margin, and the occlusion and clearance margins at 1 px per mm): the smooth minimum takes both
+scene margins of every sample as two more terms, and the exact check is the planner's, scene
+included, so a refined plan is as unblocked and collision-free as the planner requires.
+
 Only ``WAYPOINTS`` plans change (one whose waypoints are all dropped becomes ``DIRECT``);
 with ``rescue``, ``WAYPOINTS_EXHAUSTED`` plans (and ``NO_PATH_FOUND`` ones that the paper's method left so) are tried too (waypoints projected onto the
 limits first) and become ``WAYPOINTS`` when every segment passes. Direct plans and plans
@@ -48,8 +53,9 @@ from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.status import Method, Status, failing_waypoints
 from jaxvis.planning.waypoints import compact
+from jaxvis.scene import margins as cell
 from jaxvis.vision.camera import Camera
-from jaxvis.vision.visibility import margins_at, min_margin_at, prepare_view
+from jaxvis.vision.visibility import margins_at
 
 #: Margin (px) given to unused segments in the smooth minimum: far above any real margin, so
 #: their terms vanish (exp(-1e4 / tau) underflows to 0) without a NaN in the gradient.
@@ -116,7 +122,7 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
                 rcfg: RefineConfig = RefineConfig()) -> Refined:
     """Refine one plan (jittable; ``vmap`` over scenario and plan for a batch, or ``refine_batch``)."""
     scheme = cfg.waypoint_scheme
-    view = prepare_view(robot, scenario.T_ee_cam, scenario.T_base_obj(robot), scenario.points_obj)
+    view = cell.scenario_view(robot, scenario)
     nodes = jnp.asarray(plan.waypoints)
     dt = nodes.dtype
     C = nodes.shape[0]
@@ -131,9 +137,12 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
     nodes = jnp.where(movable & rescuing, jnp.clip(nodes, lo, hi), nodes)
 
     def exact(qa, qb):
-        """The planner's check of one segment: (least dense margin px, within limits, duration s)."""
+        """The planner's check of one segment: (least dense binding margin, within limits, duration s)."""
         r = segment_report(robot, cam, view, qa, qb, segment(robot, scheme, qa, qb, cfg), cfg)
-        return r.min_margin, r.limits_ok, r.duration_s
+        m = r.min_margin
+        if view.scene is not None:
+            m = jnp.minimum(m, cell.PX_PER_M * jnp.minimum(r.min_occlusion_m, r.min_clearance_m))
+        return m, r.limits_ok, r.duration_s
 
     def exact_margin(nd):
         m, ok, _ = jax.vmap(exact)(nd[:-1], nd[1:])
@@ -145,9 +154,17 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
         def margins_along(qa, qb):
             # The timing law is held fixed within a step: the gradient flows through the ends.
             seg = jax.lax.stop_gradient(segment(robot, scheme, qa, qb, cfg))
-            return jax.vmap(lambda si: margins_at(robot, cam, view, seg.at(qa, qb, si), cfg.border_px))(s)
 
-        m = jax.vmap(margins_along)(nd[:-1], nd[1:])  # (C - 1, samples, N)
+            def at(q):
+                m = margins_at(robot, cam, view.image, q, cfg.border_px)
+                if view.scene is None:
+                    return m
+                w = cell.margins_at(robot, cam, view, q, cfg.border_px)
+                return jnp.concatenate([m, cell.PX_PER_M * jnp.stack([w.occlusion_m, w.clearance_m])])
+
+            return jax.vmap(lambda si: at(seg.at(qa, qb, si)))(s)
+
+        m = jax.vmap(margins_along)(nd[:-1], nd[1:])  # (C - 1, samples, N [+ 2])
         m = jnp.where(used[:, None, None], m, _UNUSED_PX)
         tau = rcfg.temperature_px
         return -tau * jax.nn.logsumexp(-m / tau)
@@ -206,8 +223,8 @@ def refine_plan(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: 
         duration_s=jnp.where(take_new, jnp.sum(jnp.where(new_used, dur, 0.0)), plan.duration_s),
     )
     before = jnp.where(is_wp, m0, plan.min_margin)
-    ends = jnp.minimum(min_margin_at(robot, cam, view, nodes[0], cfg.border_px),
-                       min_margin_at(robot, cam, view, nodes[n_int + 1], cfg.border_px))
+    ends = jnp.minimum(cell.min_margin_at(robot, cam, view, nodes[0], cfg.border_px),
+                       cell.min_margin_at(robot, cam, view, nodes[n_int + 1], cfg.border_px))
     return Refined(out, before, jnp.where(take_new, m_new, before), plan.n_waypoints,
                    jnp.where(take_new, n_int - n_new, 0), take_new, jnp.where(is_wp | rescuing, ends, before),
                    take_new & rescuing)

@@ -20,6 +20,12 @@ coefficients (a pinhole camera is analysed as ``plumb_bob`` with zero coefficien
 error is an unmodelled lens distortion; the valid radius stays the nominal lens's); ``hand_eye`` and ``target`` are twists
 ``[v (m), w (rad)]`` applied on the right (``T_ee_cam exp(d)``, ``T_base_obj exp(d)``: in the
 camera and target frames); ``dh_a``, ``dh_d`` add metres to the arm's DH lengths.
+
+With a scene (``Scenario.scene``) the executed margin is the binding one (``scene.margins``:
+the image margin, and the occlusion and clearance margins at 1 px per mm; negative: the target
+is lost, hidden, or the arm hits something), and one more error enters: ``obstacles``, a twist
+applied on the left in the base frame to every obstacle (``exp(d) T_base_obstacle``: how well
+the cell's fixtures are registered to the arm, one rigid error for all of them).
 """
 
 from __future__ import annotations
@@ -39,9 +45,9 @@ from jaxvis.planning.direct import segment
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.status import Status, failing_waypoints
+from jaxvis.scene import margins as cell
 from jaxvis.vision.calibration import DISTORTION_MODELS
 from jaxvis.vision.camera import Camera
-from jaxvis.vision.visibility import min_margin_at, prepare_view
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,6 +63,8 @@ class Sigmas:
     dh_m: float = 0.0005  # every a_i and d_i
     distortion_k: float = 0.01  # every radial coefficient k_i (assumed: ~6 px at a 3 mm lens's corner)
     distortion_p: float = 0.001  # the tangential p1, p2 (assumed)
+    obstacle_m: float = 0.01  # the cell's fixtures, registered to the arm by hand (assumed)
+    obstacle_deg: float = 1.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -67,7 +75,10 @@ class Sigmas:
 
 #: Parameter groups: name -> (the components' labels builder, the sigma of each component).
 GROUPS = ("intrinsics: focal", "intrinsics: principal point", "hand-eye: translation", "hand-eye: rotation",
-          "target: translation", "target: rotation", "DH lengths", "lens distortion")
+          "target: translation", "target: rotation", "DH lengths", "lens distortion", "obstacles: translation",
+          "obstacles: rotation")
+#: The groups that exist without a scene (the obstacles' come on top with one).
+IMAGE_GROUPS = GROUPS[:8]
 
 
 def analysed_camera(cam: Camera) -> Camera:
@@ -78,7 +89,7 @@ def analysed_camera(cam: Camera) -> Camera:
 def zero_errors(n_joints: int, dtype, distortion: str = "plumb_bob") -> dict:
     z = lambda *s: jnp.zeros(s, dtype)
     return {"fx": z(), "fy": z(), "cx": z(), "cy": z(), "hand_eye": z(6), "target": z(6), "dh_a": z(n_joints),
-            "dh_d": z(n_joints), "distortion": z(len(DISTORTION_MODELS[distortion]))}
+            "dh_d": z(n_joints), "distortion": z(len(DISTORTION_MODELS[distortion])), "obstacles": z(6)}
 
 
 def sigma_tree(s: Sigmas, n_joints: int, dtype, distortion: str = "plumb_bob") -> dict:
@@ -89,7 +100,8 @@ def sigma_tree(s: Sigmas, n_joints: int, dtype, distortion: str = "plumb_bob") -
                        dtype)
     return {"fx": full(s.focal_px), "fy": full(s.focal_px), "cx": full(s.principal_px), "cy": full(s.principal_px),
             "hand_eye": tw(s.hand_eye_m, s.hand_eye_deg), "target": tw(s.target_m, s.target_deg),
-            "dh_a": full(s.dh_m, n_joints), "dh_d": full(s.dh_m, n_joints), "distortion": lens}
+            "dh_a": full(s.dh_m, n_joints), "dh_d": full(s.dh_m, n_joints), "distortion": lens,
+            "obstacles": tw(s.obstacle_m, s.obstacle_deg)}
 
 
 def group_masks(n_joints: int, dtype, distortion: str = "plumb_bob") -> dict:
@@ -105,7 +117,7 @@ def group_masks(n_joints: int, dtype, distortion: str = "plumb_bob") -> dict:
         GROUPS[0]: mask(fx=None, fy=None), GROUPS[1]: mask(cx=None, cy=None),
         GROUPS[2]: mask(hand_eye=t), GROUPS[3]: mask(hand_eye=r),
         GROUPS[4]: mask(target=t), GROUPS[5]: mask(target=r), GROUPS[6]: mask(dh_a=None, dh_d=None),
-        GROUPS[7]: mask(distortion=None),
+        GROUPS[7]: mask(distortion=None), GROUPS[8]: mask(obstacles=t), GROUPS[9]: mask(obstacles=r),
     }
 
 
@@ -132,7 +144,8 @@ def executed_joints(robot: Robot, plan: Plan, cfg: PlanConfig) -> np.ndarray:
 
 
 def executed_margin(theta: dict, robot: Robot, cam: Camera, scenario: Scenario, q_path: Array, border_px=0.0):
-    """Least margin (px) over ``q_path`` ``(S, n)`` with the models perturbed by ``theta``."""
+    """Least margin (px; with a scene the binding margin) over ``q_path`` ``(S, n)`` with the
+    models perturbed by ``theta``."""
     T_base_obj = scenario.T_base_obj(robot)  # where the nominal model puts the target
     robot_t = dataclasses.replace(robot, a=robot.a + theta["dh_a"], d=robot.d + theta["dh_d"])
     cam_t = dataclasses.replace(cam, fx=cam.fx + theta["fx"], fy=cam.fy + theta["fy"], cx=cam.cx + theta["cx"],
@@ -141,5 +154,11 @@ def executed_margin(theta: dict, robot: Robot, cam: Camera, scenario: Scenario, 
         cam_t = dataclasses.replace(cam_t, coeffs=cam.coeffs + theta["distortion"])
     T_ee_cam = scenario.T_ee_cam @ se3.exp_twist(theta["hand_eye"])
     T_obj = T_base_obj @ se3.exp_twist(theta["target"])
-    view = prepare_view(robot_t, T_ee_cam, T_obj, scenario.points_obj)
-    return jnp.min(jax.vmap(lambda q: min_margin_at(robot_t, cam_t, view, q, border_px))(q_path))
+    scene = scenario.scene
+    if scene is not None:
+        E = se3.exp_twist(theta["obstacles"])
+        scene = dataclasses.replace(scene, box_poses=jnp.einsum("ij,bjk->bik", E, scene.box_poses),
+                                    sphere_centres=scene.sphere_centres @ E[:3, :3].T + E[:3, 3],
+                                    capsule_ends=scene.capsule_ends @ E[:3, :3].T + E[:3, 3])
+    view = cell.prepare(robot_t, T_ee_cam, T_obj, scenario.points_obj, scene)
+    return jnp.min(jax.vmap(lambda q: cell.min_margin_at(robot_t, cam_t, view, q, border_px))(q_path))

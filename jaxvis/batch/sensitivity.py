@@ -15,6 +15,7 @@ import numpy as np
 
 from jaxvis.analysis.sensitivity import (
     GROUPS,
+    IMAGE_GROUPS,
     Sigmas,
     analysed_camera,
     executed_joints,
@@ -72,7 +73,8 @@ def analyze(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: Plan
     nj = robot.n
     cam = analysed_camera(cam)
     sig = sigma_tree(sigmas, nj, dt, cam.distortion)
-    masks = group_masks(nj, dt, cam.distortion)
+    groups = GROUPS if scenario.scene is not None else IMAGE_GROUPS
+    masks = {g: m for g, m in group_masks(nj, dt, cam.distortion).items() if g in groups}
     zero = zero_errors(nj, dt, cam.distortion)
     border = jnp.asarray(border_px, dt)
     _margin, _grad, _batch = _programs()
@@ -92,8 +94,8 @@ def analyze(robot: Robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: Plan
     margins = margins_with(jax.tree_util.tree_map(jnp.ones_like, zero))
     group_p = np.array([float(np.mean(margins_with(m) < 0)) for m in masks.values()])
     order = np.lexsort((first, group_p))  # by loss probability, ties by first-order effect
-    return Report(nominal, float(np.mean(margins < 0)), margins, GROUPS, first, group_p, grad,
-                  GROUPS[int(order[-1])], int(n), sigmas)
+    return Report(nominal, float(np.mean(margins < 0)), margins, groups, first, group_p, grad,
+                  groups[int(order[-1])], int(n), sigmas)
 
 
 def report_markdown(r: Report) -> str:
@@ -101,7 +103,8 @@ def report_markdown(r: Report) -> str:
     sig = {GROUPS[0]: f"{s.focal_px:g} px", GROUPS[1]: f"{s.principal_px:g} px", GROUPS[2]: f"{1e3 * s.hand_eye_m:g} mm",
            GROUPS[3]: f"{s.hand_eye_deg:g} deg", GROUPS[4]: f"{1e3 * s.target_m:g} mm",
            GROUPS[5]: f"{s.target_deg:g} deg", GROUPS[6]: f"{1e3 * s.dh_m:g} mm",
-           GROUPS[7]: f"k {s.distortion_k:g}, p {s.distortion_p:g}"}
+           GROUPS[7]: f"k {s.distortion_k:g}, p {s.distortion_p:g}", GROUPS[8]: f"{1e3 * s.obstacle_m:g} mm",
+           GROUPS[9]: f"{s.obstacle_deg:g} deg"}
     lines = [f"nominal executed margin {r.nominal_margin_px:.1f} px; with every error at once the target is lost in "
              f"{100 * r.loss_probability:.2f} % of {r.n_samples:,} draws (margin 5th percentile "
              f"{np.percentile(r.margins_px, 5):.1f} px)", "",

@@ -21,14 +21,18 @@ from jaxvis.motion.profiles import dense_s
 from jaxvis.motion.segment import Segment
 from jaxvis.motion.timing import frame_s, segment_duration
 from jaxvis.planning.problem import PlanConfig, Scenario
+from jaxvis.scene import margins as cell
 from jaxvis.vision.camera import Camera
-from jaxvis.vision.visibility import PathMargins, path_margins, prepare_view
+from jaxvis.vision.visibility import PathMargins, path_margins
 
 
 class PathReport(NamedTuple):
     """One path (one scheme, one branch); every field has shape ``()`` per path.
 
-    Margins in px; ``first_violation_*`` ``-1`` when the path stays visible; ``duration_s``
+    Margins in px; ``first_violation_*`` ``-1`` when the path stays visible and, with a scene,
+    unblocked and clear (``first_violation_cause`` a ``scene.margins.Cause``: which constraint
+    the first failing sample breaks); ``min_occlusion_m``, ``min_clearance_m`` the least scene
+    margins over the dense samples (``inf`` without a scene); ``duration_s``
     the minimum time under the joint limits; ``n_frames`` frames simulated at ``fps``
     (``frames_truncated`` when ``max_frames`` was too small); ``limits_ok`` every dense
     sample within the joint limits; ``path_ok`` every sample feasible (Cartesian IK).
@@ -38,6 +42,9 @@ class PathReport(NamedTuple):
     first_violation_sample: Array
     first_violation_vertex: Array
     first_violation_time_s: Array
+    first_violation_cause: Array
+    min_occlusion_m: Array
+    min_clearance_m: Array
     min_margin_frames: Array
     first_violation_frame: Array
     duration_s: Array
@@ -45,6 +52,12 @@ class PathReport(NamedTuple):
     frames_truncated: Array
     limits_ok: Array
     path_ok: Array
+
+    @property
+    def passes(self) -> Array:
+        """The whole dense path visible, unblocked, clear and within the joint limits (frames aside)."""
+        return ((self.min_margin >= 0) & (self.min_occlusion_m >= 0) & (self.min_clearance_m >= 0)
+                & self.limits_ok)
 
 
 class DirectResult(NamedTuple):
@@ -77,14 +90,17 @@ def _frames(robot, cam, view, q_at_s, ok_at_s, duration, cfg: PlanConfig):
         nan = jnp.full((), jnp.nan, duration.dtype)
         return PathMargins(nan, jnp.int32(-1), jnp.int32(-1)), jnp.int32(0), jnp.asarray(False), jnp.asarray(True)
     s_f, valid_f, truncated = frame_s(duration, cfg.fps, cfg.max_frames)
-    frames = path_margins(robot, cam, view, lambda i: q_at_s(s_f[i]), cfg.max_frames, cfg.border_px, valid_f)
+    # The image at the frame rate; the scene's margins are a property of the continuous path,
+    # which the dense samples check.
+    frames = path_margins(robot, cam, view.image, lambda i: q_at_s(s_f[i]), cfg.max_frames, cfg.border_px, valid_f)
     ok = True if ok_at_s is None else jnp.all(ok_at_s(s_f) | ~valid_f)
     return frames, jnp.sum(valid_f.astype(jnp.int32)), truncated, jnp.asarray(ok)
 
 
 def _report(robot, cam, view, q_at, q_at_s, ok_dense, ok_at_s, duration, cfg: PlanConfig) -> PathReport:
+    view = cell.as_view(view)
     s_dense = dense_s(cfg.samples, duration.dtype)
-    dense = path_margins(robot, cam, view, q_at, cfg.samples, cfg.border_px)
+    dense = cell.path_margins(robot, cam, view, q_at, cfg.samples, cfg.border_px)
     # Joint limits along the path: Cartesian and Hermite paths may leave them between ends.
     limits_ok = jnp.all(jax.vmap(lambda i: within_limits(robot, q_at(i)))(jnp.arange(cfg.samples)))
     frames, n_frames, truncated, frames_ok = _frames(robot, cam, view, q_at_s, ok_at_s, duration, cfg)
@@ -94,6 +110,9 @@ def _report(robot, cam, view, q_at, q_at_s, ok_dense, ok_at_s, duration, cfg: Pl
         first_violation_sample=first,
         first_violation_vertex=dense.vertex,
         first_violation_time_s=jnp.where(first >= 0, s_dense[jnp.maximum(first, 0)] * duration, -1.0),
+        first_violation_cause=dense.cause,
+        min_occlusion_m=dense.min_occlusion_m,
+        min_clearance_m=dense.min_clearance_m,
         min_margin_frames=frames.min_margin,
         first_violation_frame=frames.first_violation,
         duration_s=duration,
@@ -130,7 +149,9 @@ def _cartesian_report(robot, cam, view, q0, q1, cfg: PlanConfig) -> PathReport:
 def evaluate_path(
     robot: Robot, cam: Camera, view, scheme: str, q0: Array, q1: Array, cfg: PlanConfig
 ) -> PathReport:
-    """Simulate one segment ``q0 -> q1`` under ``scheme`` and reduce its margins.
+    """Simulate one segment ``q0 -> q1`` under ``scheme`` and reduce its margins. ``view``:
+    ``scene.margins.scenario_view`` (the image and the scenario's scene) or
+    ``vision.prepare_view`` (the image alone).
 
     Dense: ``cfg.samples`` evenly spaced in normalized time. Frames: every ``1/fps`` s of the
     minimum-time execution plus the final pose (skipped when ``cfg.max_frames == 0``);
@@ -159,7 +180,7 @@ def select(visible: Array, joint_travel: Array) -> tuple[Array, Array, Array]:
 def evaluate_direct(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig) -> DirectResult:
     """Every branch x scheme path of one scenario, and the eq. (7) choice (jittable, vmappable)."""
     T_base_obj = scenario.T_base_obj(robot)
-    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    view = cell.scenario_view(robot, scenario, T_base_obj)
     q0 = jnp.asarray(scenario.q_initial)
     sol = ik(robot, scenario.T_base_ee_goal(robot), q_ref=q0)
     q_goal = sol.q
@@ -177,7 +198,7 @@ def evaluate_direct(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConf
         reports["cartesian"] = jax.vmap(lambda q1: _cartesian_report(robot, cam, view, q0, q1, cfg))(q_goal)
     paths = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[reports[sch] for sch in cfg.schemes])
     travel = jnp.linalg.norm(q_goal - q0, axis=-1)
-    visible = sol.valid[None, :] & (paths.min_margin >= 0) & paths.limits_ok & paths.path_ok
+    visible = sol.valid[None, :] & paths.passes & paths.path_ok
     best, scheme, branch = select(visible, travel)
     return DirectResult(
         paths=paths,

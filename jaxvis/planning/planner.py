@@ -26,8 +26,9 @@ from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.roadmap import Completion, complete
 from jaxvis.planning.status import RESCUABLE, Method, Status
 from jaxvis.planning.waypoints import compact, split_recursively
+from jaxvis.scene import margins as cell
 from jaxvis.vision.camera import Camera
-from jaxvis.vision.visibility import min_margin_at, pose_margin, prepare_view
+from jaxvis.vision.visibility import pose_margin
 
 
 class Plan(NamedTuple):
@@ -69,11 +70,31 @@ class Plan(NamedTuple):
 
 def ends_visible(robot: Robot, cam: Camera, scenario: Scenario, border_px) -> Array:
     """The target fully in view (with ``border_px``) at the start and in the goal view."""
-    T_base_obj = scenario.T_base_obj(robot)
-    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
-    start = min_margin_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px)
+    view = cell.scenario_view(robot, scenario)
+    start = cell.margins_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px).image_px
     goal = pose_margin(cam, scenario.T_cam_obj_goal, scenario.points_obj, border_px)
     return (start >= 0) & (goal >= 0)
+
+
+def ends_status(robot: Robot, cam: Camera, scenario: Scenario, border_px, direct: DirectResult) -> Array:
+    """``Status.NOT_VISIBLE_AT_ENDS``, ``OCCLUDED_AT_ENDS`` or ``COLLISION_AT_ENDS`` where the
+    ends fail, else -1. The start is one configuration; the goal is a camera pose whose arm
+    configuration depends on the IK branch, so it fails only where every valid branch does
+    (occluded where each is, else in collision). Without a scene only the image is checked."""
+    image = ~ends_visible(robot, cam, scenario, border_px)
+    if scenario.scene is None:
+        return jnp.where(image, Status.NOT_VISIBLE_AT_ENDS, -1).astype(jnp.int32)
+    view = cell.scenario_view(robot, scenario)
+    m0 = cell.margins_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px)
+    mg = jax.vmap(lambda q: cell.margins_at(robot, cam, view, q, border_px))(direct.q_goal)
+    valid = direct.branch_valid
+    ok_g = valid & (mg.occlusion_m >= 0) & (mg.clearance_m >= 0)
+    goal_bad = jnp.any(valid) & ~jnp.any(ok_g)
+    goal_occluded = goal_bad & jnp.all(~valid | (mg.occlusion_m < 0))
+    occluded = (m0.occlusion_m < 0) | goal_occluded
+    collides = (m0.clearance_m < 0) | (goal_bad & ~goal_occluded)
+    return jnp.where(image, Status.NOT_VISIBLE_AT_ENDS, jnp.where(
+        occluded, Status.OCCLUDED_AT_ENDS, jnp.where(collides, Status.COLLISION_AT_ENDS, -1))).astype(jnp.int32)
 
 
 def _finite(tree) -> Array:
@@ -115,7 +136,7 @@ def waypoint_stage(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfi
                    direct: DirectResult) -> WaypointStage:
     """Servo, then waypoints on its path; the path's end snaps to the nearest valid IK branch."""
     res = servo(robot, cam, scenario, cfg.servo)
-    view = prepare_view(robot, scenario.T_ee_cam, scenario.T_base_obj(robot), scenario.points_obj)
+    view = cell.scenario_view(robot, scenario)
     d_end = jnp.linalg.norm(direct.q_goal - res.q[-1], axis=-1)
     b_end = jnp.argmin(jnp.where(direct.branch_valid, d_end, jnp.inf)).astype(jnp.int32)
     q_path = res.q.at[-1].set(direct.q_goal[b_end])
@@ -125,8 +146,7 @@ def waypoint_stage(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfi
         return segment_report(robot, cam, view, qa, qb, segment(robot, scheme, qa, qb, cfg), cfg)
 
     def segment_visible(qa, qb):
-        r = report(qa, qb)
-        return (r.min_margin >= 0) & r.limits_ok
+        return report(qa, qb).passes
 
     jac_norm = None
     if cfg.criterion == "min_jacobian":
@@ -214,12 +234,13 @@ def assemble(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
     # reports it; a servo that loses the target or does not converge gives no usable path.
     res = stage.servo
     servo_ok = res.converged & ~res.lost_view & ~res.nan
+    ends = ends_status(robot, cam, scenario, cfg.border_px, direct)
     status = jnp.where(
         ~_finite(scenario),
         Status.INVALID,
         jnp.where(
-            ~ends_visible(robot, cam, scenario, cfg.border_px),
-            Status.NOT_VISIBLE_AT_ENDS,
+            ends >= 0,
+            ends,
             jnp.where(
                 has_direct,
                 Status.DIRECT,

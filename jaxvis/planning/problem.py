@@ -21,12 +21,13 @@ from jaxvis.kinematics.robot import Robot, fk
 from jaxvis.motion.profiles import SEGMENT_SCHEMES
 from jaxvis.planning.ibvs.law import ServoConfig
 from jaxvis.planning.waypoints import CRITERIA
+from jaxvis.scene.scene import Scene
 from jaxvis.vision.camera import check_camera
 
 
 @partial(
     jax.tree_util.register_dataclass,
-    data_fields=["q_initial", "T_cam_obj_initial", "T_cam_obj_goal", "T_ee_cam", "points_obj"],
+    data_fields=["q_initial", "T_cam_obj_initial", "T_cam_obj_goal", "T_ee_cam", "points_obj", "scene"],
     meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
@@ -35,6 +36,9 @@ class Scenario:
 
     ``q_initial`` ``(n,)`` rad; ``T_cam_obj_initial``, ``T_cam_obj_goal``, ``T_ee_cam``
     ``(4, 4)``; ``points_obj`` ``(N, 3)`` m, the target points (box vertices) in its frame.
+    ``scene``: the workcell (a ``jaxvis.Scene``, obstacles in the base frame and the arm's body)
+    or ``None`` (the image alone, the paper's problem): with one, every stage accepts only
+    paths whose sight lines stay unblocked and whose arm keeps clear (``jaxvis.scene.margins``).
     """
 
     q_initial: Array
@@ -42,6 +46,7 @@ class Scenario:
     T_cam_obj_goal: Array
     T_ee_cam: Array
     points_obj: Array
+    scene: Scene | None = None
 
     def T_base_obj(self, robot: Robot) -> Array:
         """Target pose in the world frame, eqs. (1)/(3)."""
@@ -180,6 +185,7 @@ def validate(robot: Robot, cam, scenario: Scenario, cfg: PlanConfig) -> None:
     for name in ("T_cam_obj_initial", "T_cam_obj_goal", "T_ee_cam"):
         se3.check_transform(f"scenario.{name}", getattr(scenario, name))
     se3.check_finite("scenario.points_obj", scenario.points_obj, (3,))
+    check_scene(robot, scenario.scene)
     b = np.asarray(cfg.border_px, float)
     W, H = float(cam.width), float(cam.height)
     if not np.isfinite(b).all() or (b < 0).any() or (2 * b >= min(W, H)).any():
@@ -190,6 +196,21 @@ def validate(robot: Robot, cam, scenario: Scenario, cfg: PlanConfig) -> None:
     blend = np.asarray(cfg.blend, float)
     if (~np.isnan(blend) & ((blend <= 0) | (blend > 0.5))).any():
         raise ValueError(f"cfg.blend: must be in (0, 0.5] or nan (derive from limits), got {blend}")
+
+
+def check_scene(robot: Robot, scene) -> None:
+    """A scenario's ``scene``: ``None`` or a ``Scene`` whose per-link radii match the arm."""
+    if scene is None:
+        return
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scenario.scene: need a jaxvis.Scene (Scene.create) or None, got {type(scene).__name__}")
+    r = np.asarray(scene.link_radius_m)
+    if r.ndim and r.shape[-1] != robot.n:
+        raise ValueError(f"scenario.scene.link_radius_m: need one radius or {robot.n} (one per joint), got shape {r.shape}")
+    for name in ("box_poses", "sphere_centres", "capsule_ends", "table_z", "link_radius_m", "camera_size_m", "clearance_m"):
+        x = np.asarray(getattr(scene, name), float)
+        if np.isnan(x).any() or (name != "table_z" and not np.isfinite(x).all()):
+            raise ValueError(f"scenario.scene.{name}: has non-finite values")
 
 
 def scenario_from_configurations(

@@ -41,8 +41,9 @@ from jaxvis.kinematics.robot import Robot, fk, within_limits
 from jaxvis.motion.profiles import dense_s
 from jaxvis.planning.direct import DirectResult, segment, segment_report
 from jaxvis.planning.problem import PlanConfig, Scenario
+from jaxvis.scene import margins as cell
 from jaxvis.vision.camera import Camera
-from jaxvis.vision.visibility import min_margin_at, pose_margin, prepare_view
+from jaxvis.vision.visibility import min_margin_at, pose_margin
 
 #: Roadmap view directions stray from the start-to-goal arc by ``spread`` times these, in turn.
 SPREAD_LEVELS = (0.25, 0.5, 1.0, 2.0)
@@ -101,17 +102,20 @@ def _segments_check(robot, cam, view, cfg: PlanConfig, qa, qb, S: int):
             seg = segment(robot, cfg.waypoint_scheme, a, b, cfg)
             def at(si):
                 q = seg.at(a, b, si)
-                return jnp.where(within_limits(robot, q), min_margin_at(robot, cam, view, q, cfg.border_px), -jnp.inf)
+                return jnp.where(within_limits(robot, q), cell.min_margin_at(robot, cam, view, q, cfg.border_px), -jnp.inf)
             return jax.vmap(at)(s)
     else:
         # The other joint schemes move every joint in sync: the straight line, whatever the
         # timing law, and inside the limits (a box) between in-limit ends. No Segment: its
         # timing is not needed here and cost as much as the samples.
         def one(a, b):
-            return jax.vmap(lambda si: min_margin_at(robot, cam, view, a + si * (b - a), cfg.border_px))(s)
+            return jax.vmap(lambda si: cell.min_margin_at(robot, cam, view, a + si * (b - a), cfg.border_px))(s)
     # (E, S) margins in a loop of their own, then the minimum per edge (jaxvis._xla rule 10:
-    # fused into the reduction, the samples ran 5x slower).
-    return jnp.min(materialize(jax.vmap(one)(qa, qb)), axis=-1) >= 0
+    # fused into the reduction, the samples ran 5x slower). With a scene an edge must clear by
+    # ``SCENE_BUFFER``: a path that only grazes an obstacle at these samples (a shortest path
+    # hugs it) is often refused by the final check's denser ones.
+    need = 0.0 if view.scene is None else SCENE_BUFFER
+    return jnp.min(materialize(jax.vmap(one)(qa, qb)), axis=-1) >= need
 
 
 def _finish(robot, cam, view, cfg: PlanConfig, q_path, count, ok_pairs_of) -> tuple:
@@ -151,7 +155,7 @@ def _finish(robot, cam, view, cfg: PlanConfig, q_path, count, ok_pairs_of) -> tu
                                                   segment(robot, cfg.waypoint_scheme, qa, qb, cfg), cfg))(
         q_nodes[:-1], q_nodes[1:])
     used = jnp.arange(C - 1) < m - 1
-    seg_ok = (reps.min_margin >= 0) & reps.limits_ok
+    seg_ok = reps.passes
     if cfg.max_frames:
         seg_ok = seg_ok & ~(reps.min_margin_frames < 0)
     found = fits & jnp.all(seg_ok | ~used)
@@ -179,7 +183,9 @@ def _branch_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q
     path waypoints)``."""
     n = q0.shape[0]
     M, B = sol_q.shape[:2]  # B: the IK's branch count (8 for the closed forms)
-    seen = jax.vmap(lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
+    # The servo poses' camera poses see the target (the image alone: the scene depends on the
+    # branch, and the edges' dense check decides it for each).
+    seen = jax.vmap(lambda q: min_margin_at(robot, cam, view.image, q, cfg.border_px) >= 0)(q_servo)
     layers_q = jnp.concatenate([jnp.broadcast_to(q0, (1, B, n)), sol_q, direct.q_goal[None]])  # (M + 2, B, n)
     layers_ok = jnp.concatenate([(jnp.arange(B) == 0)[None], sol_valid & seen[:, None], direct.branch_valid[None]])
     qa = jnp.broadcast_to(layers_q[:-1, :, None], (M + 1, B, B, n)).reshape(-1, n)
@@ -252,10 +258,12 @@ def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     rc = cfg.roadmap
     dt, n = q0.dtype, q0.shape[0]
     servo_ok = within_limits(robot, q_servo) & jax.vmap(
-        lambda q: min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
+        lambda q: cell.min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
     q_cand = jnp.concatenate([sol_q.reshape(-1, n), q_servo])
     ok_cand = jnp.concatenate([(sol_valid & seen[:, None]).reshape(-1), servo_ok])
     ok_cand = ok_cand & jnp.all(jnp.isfinite(q_cand), axis=-1)
+    if view.scene is not None:  # nodes where the arm is clear and nothing hides the target
+        ok_cand = ok_cand & jax.vmap(lambda q: cell.min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_cand)
     # ``nodes`` of the good candidates, at random (noise in [0, 1) below the validity bit).
     score = ok_cand.astype(dt) + jax.random.uniform(k_pick, ok_cand.shape, dt)
     _, chosen = jax.lax.top_k(score, rc.nodes)
@@ -286,6 +294,13 @@ def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     return q_nodes, valid, A, jnp.where(A, D, jnp.inf)
 
 
+#: With a scene: the binding margin (px, or mm of scene margin) a coarse edge check requires.
+SCENE_BUFFER = 2.0
+#: With a scene: rounds of re-checking the roadmap path's first ``LAZY_EDGES`` edges densely.
+LAZY_ROUNDS = 3
+LAZY_EDGES = 12
+
+
 def shortest_path(W: Array) -> tuple[Array, Array]:
     """Shortest paths from node 0 over the dense edge weights ``W`` ``(V, V)`` (``inf``: no
     edge): ``(dist (V,), pred (V,) int32)`` (jittable; batch it with ``vmap``).
@@ -314,10 +329,29 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     dt = q0.dtype
     q_nodes, valid, A, W = _roadmap_edges(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q, sol_valid, q_servo)
     V, B = q_nodes.shape[0], direct.q_goal.shape[0]
-    dist, pred = shortest_path(W)
-    goal_cost = jnp.where((jnp.arange(V) >= 1) & (jnp.arange(V) <= B), dist, jnp.inf)
-    t = jnp.argmin(goal_cost).astype(jnp.int32)
-    connected = jnp.isfinite(goal_cost[t])
+
+    def search(W):
+        dist, pred = shortest_path(W)
+        goal_cost = jnp.where((jnp.arange(V) >= 1) & (jnp.arange(V) <= B), dist, jnp.inf)
+        t = jnp.argmin(goal_cost).astype(jnp.int32)
+        return pred, t, jnp.isfinite(goal_cost[t])
+
+    if view.scene is not None:
+        # A sight line's shadow is narrow: an edge's coarse check can step over it, and the path's
+        # final check then refuses the whole path. So the path's edges are checked again at the
+        # pair check's density, those that fail leave the graph, and the search runs again.
+        S = max(cfg.samples // PAIR_DIV, cfg.roadmap.edge_samples)
+        for _ in range(LAZY_ROUNDS):
+            pred, t, _ = search(W)
+            walk = [t]
+            for _ in range(LAZY_EDGES):
+                walk.append(jnp.where(walk[-1] > 0, pred[walk[-1]], 0))
+            b, a = jnp.stack(walk[:-1]), jnp.stack(walk[1:])  # edges a -> b, goal first
+            ok = _segments_check(robot, cam, view, cfg, q_nodes[a], q_nodes[b], S) | (a == b)
+            W = W.at[a, b].set(jnp.where(ok, W[a, b], jnp.inf))
+            W = W.at[b, a].set(jnp.where(ok, W[b, a], jnp.inf))
+            A = A & jnp.isfinite(W)
+    pred, t, connected = search(W)
     # Walk back from the goal (at most V nodes), then keep ``path_nodes`` of the path's nodes,
     # evenly spaced along it, for the shortcut (their pairs are checked, not only neighbours).
     def back(v, _):
@@ -355,7 +389,7 @@ def roadmap_graph(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig
     rc = cfg.roadmap
     q0 = jnp.asarray(scenario.q_initial)
     T_base_obj = scenario.T_base_obj(robot)
-    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    view = cell.scenario_view(robot, scenario, T_base_obj)
     poses, k_pick, seen = _roadmap_views(cam, scenario, cfg, T_base_obj)
     sols = jax.vmap(lambda T: ik(robot, T, q_ref=q0))(poses)
     q_servo = _servo_poses(servo_q, steps_used, min(rc.nodes, SERVO_CANDIDATES))
@@ -378,7 +412,7 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
     q0 = jnp.asarray(scenario.q_initial)
     n = q0.shape[0]
     T_base_obj = scenario.T_base_obj(robot)
-    view = prepare_view(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj)
+    view = cell.scenario_view(robot, scenario, T_base_obj)
     M = 2**cfg.max_depth - 1 if rc.branch_waypoints else 0  # servo poses: as many as the paper's waypoints
     poses, refs, graphs = [], [], []
     if rc.branch_waypoints:

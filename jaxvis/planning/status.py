@@ -17,6 +17,8 @@ class Status(enum.IntEnum):
     NOT_VISIBLE_AT_ENDS = 5  # the target is not fully in view at the start or the goal
     INVALID = 6  # non-finite input
     NO_PATH_FOUND = 7  # no stage found a visible plan (the paper's method, branch waypoints, the roadmap)
+    OCCLUDED_AT_ENDS = 8  # with a scene: a sight line is blocked at the start, or at the goal on every IK branch
+    COLLISION_AT_ENDS = 9  # with a scene: the arm collides at the start, or at the goal on every IK branch
 
 
 #: The paper method's verdicts that the later stages try to overturn.

@@ -19,6 +19,7 @@ import numpy as np
 from jaxvis._types import Array
 from jaxvis.kinematics.se3 import check_transform
 from jaxvis.scene import geometry
+from jaxvis.scene.body import CAMERA_SIZE_M, LINK_RADIUS_M
 
 #: Margin (m) reported where a scene has nothing to be near: larger than any cell.
 FAR_M = 1e3
@@ -27,15 +28,23 @@ FAR_M = 1e3
 @partial(
     jax.tree_util.register_dataclass,
     data_fields=["box_poses", "box_half_extents", "sphere_centres", "sphere_radii", "capsule_ends",
-                 "capsule_radii", "table_z"],
-    meta_fields=[],
+                 "capsule_radii", "table_z", "link_radius_m", "camera_size_m", "clearance_m"],
+    meta_fields=["self_occlusion", "target_is_obstacle"],
 )
 @dataclasses.dataclass(frozen=True)
 class Scene:
     """Obstacles in the base frame (m): ``box_poses`` ``(B, 4, 4)`` (``T_base_box``, the box
     centred on its frame) with ``box_half_extents`` ``(B, 3)``; ``sphere_centres`` ``(S, 3)``,
     ``sphere_radii`` ``(S,)``; ``capsule_ends`` ``(C, 2, 3)``, ``capsule_radii`` ``(C,)``; the
-    table top at height ``table_z`` (``()``; ``-inf``: no table), everything below it solid."""
+    table top at height ``table_z`` (``()``; ``-inf``: no table), everything below it solid.
+
+    The arm's body (``scene.body``): ``link_radius_m`` ``()`` or ``(n,)`` the capsule radius of
+    every link or of each (body k is the link joint k moves), ``camera_size_m`` ``(3,)`` the
+    camera body (width, height, length behind the optical centre), checked as the capsule that
+    encloses it; ``clearance_m`` ``()`` the least distance the body must keep from the obstacles
+    and the table. Static: ``self_occlusion`` (the arm's links, all but the last with the camera's
+    mount, also block sight lines) and ``target_is_obstacle`` (the body must keep clear of the
+    box around the target's points too)."""
 
     box_poses: Array
     box_half_extents: Array
@@ -44,12 +53,20 @@ class Scene:
     capsule_ends: Array
     capsule_radii: Array
     table_z: Array
+    link_radius_m: Array = LINK_RADIUS_M
+    camera_size_m: Array = CAMERA_SIZE_M
+    clearance_m: Array = 0.0
+    self_occlusion: bool = True
+    target_is_obstacle: bool = True
 
     @staticmethod
-    def create(boxes=(), spheres=(), capsules=(), table_z=None, dtype=None) -> Scene:
+    def create(boxes=(), spheres=(), capsules=(), table_z=None, dtype=None, *,
+               link_radius_m=LINK_RADIUS_M, camera_size_m=CAMERA_SIZE_M, clearance_m=0.0,
+               self_occlusion: bool = True, target_is_obstacle: bool = True) -> Scene:
         """``boxes``: ``(T_base_box (4, 4), size (3,) m)`` pairs (full edge lengths);
         ``spheres``: ``(centre (3,), radius)``; ``capsules``: ``(end0 (3,), end1 (3,), radius)``;
-        ``table_z``: the table top's height (m), or ``None`` for none. ``ValueError`` naming
+        ``table_z``: the table top's height (m), or ``None`` for none; the body's fields as in
+        the class notes (``link_radius_m`` one value or one per joint). ``ValueError`` naming
         the entry for anything malformed."""
         dt = np.dtype(dtype or jnp.zeros(()).dtype)
         poses, halves = [], []
@@ -86,13 +103,28 @@ class Scene:
         if table_z is not None and not np.isfinite(float(table_z)):
             raise ValueError(f"scene.table_z: need a finite height (m) or None, got {table_z!r}")
 
+        radius = np.asarray(link_radius_m, float)
+        if radius.ndim > 1 or not (np.all(np.isfinite(radius)) and np.all(radius >= 0)):
+            raise ValueError(f"scene.link_radius_m: need one radius or one per joint, finite and >= 0 m, got {link_radius_m!r}")
+        size = np.asarray(camera_size_m, float)
+        if size.shape != (3,) or not (np.all(np.isfinite(size)) and np.all(size >= 0)):
+            raise ValueError(f"scene.camera_size_m: need (width, height, length), finite and >= 0 m, got {camera_size_m!r}")
+        if not (np.isfinite(float(clearance_m)) and float(clearance_m) >= 0):
+            raise ValueError(f"scene.clearance_m: need a finite clearance >= 0 m, got {clearance_m!r}")
+        for name, flag in (("self_occlusion", self_occlusion), ("target_is_obstacle", target_is_obstacle)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"scene.{name}: need a bool, got {flag!r}")
+
         def arr(x, shape):
             return jnp.asarray(np.asarray(x, dt).reshape(shape))
 
         return Scene(box_poses=arr(poses, (-1, 4, 4)), box_half_extents=arr(halves, (-1, 3)),
                      sphere_centres=arr(centres, (-1, 3)), sphere_radii=arr(radii, (-1,)),
                      capsule_ends=arr(ends, (-1, 2, 3)), capsule_radii=arr(c_radii, (-1,)),
-                     table_z=jnp.asarray(-np.inf if table_z is None else float(table_z), dt))
+                     table_z=jnp.asarray(-np.inf if table_z is None else float(table_z), dt),
+                     link_radius_m=jnp.asarray(radius, dt), camera_size_m=jnp.asarray(size, dt),
+                     clearance_m=jnp.asarray(float(clearance_m), dt), self_occlusion=self_occlusion,
+                     target_is_obstacle=target_is_obstacle)
 
     @property
     def n_obstacles(self) -> int:

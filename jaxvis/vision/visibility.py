@@ -86,15 +86,19 @@ def visibility_margin(
 # --------------------------------------------------------------------------- along paths
 
 
-def worst_point(robot: Robot, cam: Camera, view, q: Array, border_px) -> tuple[Array, Array]:
-    """``(min margin px, index of the point that attains it)`` at ``q``; select chain, no argmin."""
-    ms = point_margins(robot, cam, view, q, border_px)
-    best, idx = ms[0], jnp.zeros((), jnp.int32)
-    for k, m in enumerate(ms[1:], start=1):
+def first_least(values: list) -> tuple[Array, Array]:
+    """``(least, index of the first that attains it)`` of a list of scalars: a select chain, no argmin."""
+    best, idx = values[0], jnp.zeros((), jnp.int32)
+    for k, m in enumerate(values[1:], start=1):
         take = m < best
         best = jnp.where(take, m, best)
         idx = jnp.where(take, k, idx)
     return best, idx
+
+
+def worst_point(robot: Robot, cam: Camera, view, q: Array, border_px) -> tuple[Array, Array]:
+    """``(min margin px, index of the point that attains it)`` at ``q``; select chain, no argmin."""
+    return first_least(point_margins(robot, cam, view, q, border_px))
 
 
 class PathMargins(NamedTuple):
@@ -110,7 +114,8 @@ class PathMargins(NamedTuple):
     vertex: Array
 
 
-def _block(S: int) -> int:
+def block_size(S: int) -> int:
+    """The block of ``path_margins``' first-violation search: the largest of 16, 8, 4, 2 dividing ``S``."""
     for b in (16, 8, 4, 2):
         if S % b == 0:
             return b
@@ -131,7 +136,7 @@ def path_margins(
     only the first violating block. Computing the diagnostics as further reductions over
     all samples made XLA re-run the whole per-sample kernel for each (2-5x slower).
     """
-    B = _block(S)
+    B = block_size(S)
     nb = S // B
     if valid is None:
         valid = jnp.ones((S,), bool)

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import ref_box_sd, ref_point_segment, ref_segment_box, ref_segment_segment
 
 from jaxvis import scene
 from jaxvis.scene import geometry
@@ -111,78 +112,6 @@ def _inputs(cases):
 
 
 # --------------------------------------------------------------------------- references (NumPy)
-
-
-def ref_point_segment(p, a, b):
-    """Distance from ``p`` to ``[a, b]`` (broadcast over leading axes): the perpendicular distance
-    where the foot falls inside, else the nearer endpoint's."""
-    d = b - a
-    length = np.linalg.norm(d, axis=-1)
-    u = d / np.where(length > 0, length, 1.0)[..., None]
-    along = np.sum((p - a) * u, axis=-1)
-    perp = np.linalg.norm(np.cross(p - a, u), axis=-1)
-    ends = np.minimum(np.linalg.norm(p - a, axis=-1), np.linalg.norm(p - b, axis=-1))
-    return np.where((length > 0) & (along > 0) & (along < length), perp, ends)
-
-
-def ref_to_box(x, T):
-    """World points to the box frame by ``inv(T)`` in homogeneous coordinates."""
-    xh = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1)
-    return np.einsum("...ij,...j->...i", np.linalg.inv(T), xh)[..., :3]
-
-
-def ref_box_sd_local(y, h):
-    """Signed distance of box-frame points: outside, the distance to the clamped point; inside,
-    minus the distance to the nearest face."""
-    # (Per coordinate, not reductions over an axis of 3: numpy is ~4x faster so.)
-    ys, hs = [y[..., i] for i in range(3)], [h[..., i] for i in range(3)]
-    off = [yi - np.clip(yi, -hi, hi) for yi, hi in zip(ys, hs)]
-    outside = np.sqrt(off[0] ** 2 + off[1] ** 2 + off[2] ** 2)
-    room = [hi - np.abs(yi) for yi, hi in zip(ys, hs)]  # to the faces of each slab
-    inside = (room[0] >= 0) & (room[1] >= 0) & (room[2] >= 0)
-    return np.where(inside, -np.minimum(np.minimum(room[0], room[1]), room[2]), outside)
-
-
-def ref_box_sd(x, T, h):
-    return ref_box_sd_local(ref_to_box(x, T), h)
-
-
-def _ternary(f, lo, hi, iters=100):
-    """Least value of ``f`` (convex in ``t``; vectorized over cases) on ``[lo, hi]``."""
-    for _ in range(iters):
-        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
-        left = f(m1) <= f(m2)
-        lo, hi = np.where(left, lo, m1), np.where(left, m2, hi)
-    return f((lo + hi) / 2)
-
-
-def ref_min_along(f_pts, p0, p1, samples):
-    """``min over t of f(p0 + t (p1 - p0))`` for ``f`` convex: ``(grid, refined)``, the least of
-    ``samples`` evenly spaced values and that refined by ternary search around it. ``f_pts(pts,
-    grid)`` takes ``(n, samples, 3)`` points where ``grid``, else ``(n, 3)``."""
-    t = np.linspace(0.0, 1.0, samples)
-    grid_vals = f_pts(p0[:, None] + t[None, :, None] * (p1 - p0)[:, None], True)
-    k = np.argmin(grid_vals, axis=1)
-    lo, hi = t[np.maximum(k - 1, 0)], t[np.minimum(k + 1, samples - 1)]
-    refined = _ternary(lambda s: f_pts(p0 + s[:, None] * (p1 - p0), False), lo, hi)
-    return grid_vals.min(axis=1), refined
-
-
-def ref_segment_segment(p0, p1, q0, q1, samples=2001):
-    def f(pts, grid):
-        return ref_point_segment(pts, q0[:, None] if grid else q0, q1[:, None] if grid else q1)
-
-    return ref_min_along(f, p0, p1, samples)
-
-
-def ref_segment_box(p0, p1, T, h, samples=20001):
-    # In the box frame, where the segment is still a segment (the map is affine).
-    y0, y1 = ref_to_box(p0, T), ref_to_box(p1, T)
-
-    def f(pts, grid):
-        return ref_box_sd_local(pts, h[:, None] if grid else h)
-
-    return ref_min_along(f, y0, y1, samples)
 
 
 # --------------------------------------------------------------------------- accuracy

@@ -1,0 +1,289 @@
+"""The workcell's margins beside the image's: occlusion of the target's sight lines and the arm's
+clearance, at a configuration and along a path.
+
+At a configuration ``q`` one pass over the joints gives the camera pose (for the pixel margins
+of ``vision.visibility``) and the arm's segments (``scene.body``); then
+
+* the **occlusion margin** (m) is the least, over the target's points, of the margin between the
+  sight segment (the camera centre to the point, ``SIGHT_TRIM_M`` short of both, so that the
+  surfaces they sit on do not count) and every obstacle, and with ``Scene.self_occlusion`` every
+  link but the last (which carries the camera's mount) as its capsule;
+* the **clearance margin** (m) is the least, over the arm's capsules and the camera body, of the
+  distance to the obstacles and to the table top (and to the box around the target's points,
+  with ``Scene.target_is_obstacle``), minus the radius and ``Scene.clearance_m``. The first
+  link is not checked against the table: it stands on the arm's mount.
+
+Both are signed like the pixel margin (``>= 0``: clear) and differentiable (the exact distances
+of ``scene.geometry``). A configuration is *feasible* when all three are ``>= 0``. Where one
+number must decide (the planner's accept tests, the first violation along a path), the
+*binding margin* is the least of the pixel margin (px) and the two scene margins at
+``PX_PER_M`` (1 px per mm): its sign is the verdict, its value a rough "how far".
+
+Without a scene (``View.scene is None``) every function here is ``vision.visibility``'s, with
+the scene margins ``inf``: the same program as before the workcell existed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxvis._types import Array
+from jaxvis._xla import materialize, safe_sqrt
+from jaxvis.kinematics import se3
+from jaxvis.kinematics.robot import Robot
+from jaxvis.scene import geometry
+from jaxvis.scene.body import arm_segments, camera_axis
+from jaxvis.scene.scene import Scene, segment_margin
+from jaxvis.vision import visibility
+from jaxvis.vision.camera import Camera, point_margin
+
+#: Scale of the scene margins in the binding margin: 1 mm counts as 1 px.
+PX_PER_M = 1000.0
+#: A sight line stops this short of the camera and of the target point (m).
+SIGHT_TRIM_M = 1e-3
+
+
+class Cause(enum.IntEnum):
+    """Which constraint a path's first infeasible sample breaks (``NONE``: none)."""
+
+    NONE = 0
+    IMAGE = 1  # a target point leaves the image (minus the border)
+    OCCLUSION = 2  # a sight line is blocked by an obstacle or the arm
+    COLLISION = 3  # the arm or the camera comes closer than the clearance to an obstacle or the table
+
+
+class View(NamedTuple):
+    """The ``q``-independent part of a check. ``image``: ``vision.visibility.prepare_view``'s
+    ``(T_cam_flange, points in the link-0 frame)``; with a scene also ``T_flange_cam``, the
+    ``scene`` with its obstacles moved into the link-0 frame, the table as ``table_normal``
+    (a link-0 triple) and ``table_offset`` (a link-0 point ``p`` is ``n . p + offset`` m above the
+    table top) and the target's bounding box ``target_pose`` ``(4, 4)``, ``target_half`` ``(3,)``
+    in the link-0 frame. ``scene is None``: the image alone."""
+
+    image: tuple
+    T_flange_cam: se3.Rt | None = None
+    scene: Scene | None = None
+    table_normal: tuple | None = None
+    table_offset: Array | None = None
+    target_pose: Array | None = None
+    target_half: Array | None = None
+
+
+def _moved(scene: Scene, T_0_base: Array) -> Scene:
+    """The obstacles expressed in the frame ``T_0_base`` maps the base frame to."""
+    R, t = T_0_base[:3, :3], T_0_base[:3, 3]
+    return dataclasses.replace(
+        scene,
+        box_poses=jnp.einsum("ij,bjk->bik", T_0_base, scene.box_poses),
+        sphere_centres=scene.sphere_centres @ R.T + t,
+        capsule_ends=scene.capsule_ends @ R.T + t,
+    )
+
+
+def prepare(robot: Robot, T_ee_cam: Array, T_base_obj: Array, points_obj: Array, scene: Scene | None = None) -> View:
+    """The view of ``vision.visibility.prepare_view`` and, with a ``scene``, the workcell in the
+    link-0 frame (``T_base`` may place the arm anywhere in the cell)."""
+    image = visibility.prepare_view(robot, T_ee_cam, T_base_obj, points_obj)
+    if scene is None:
+        return View(image)
+    T_base_0 = jnp.asarray(robot.T_base)
+    T_0_base = se3.inverse(T_base_0)
+    pts = jnp.asarray(points_obj)
+    lo, hi = jnp.min(pts, axis=0), jnp.max(pts, axis=0)
+    T_obj_box = jnp.eye(4, dtype=pts.dtype).at[:3, 3].set((lo + hi) / 2)
+    return View(
+        image=image,
+        T_flange_cam=se3.rt_from_matrix(jnp.asarray(T_ee_cam)),
+        scene=_moved(scene, T_0_base),
+        table_normal=(T_base_0[2, 0], T_base_0[2, 1], T_base_0[2, 2]),
+        table_offset=T_base_0[2, 3] - scene.table_z,
+        target_pose=T_0_base @ jnp.asarray(T_base_obj) @ T_obj_box,
+        target_half=jnp.maximum((hi - lo) / 2, 0.0),
+    )
+
+
+def as_view(view) -> View:
+    """A ``View`` as it is, or ``vision.visibility.prepare_view``'s pair as the image alone."""
+    return view if isinstance(view, View) else View(tuple(view))
+
+
+def scenario_view(robot: Robot, scenario, T_base_obj: Array | None = None) -> View:
+    """``prepare`` for a ``planning.Scenario`` (its optional ``scene`` included)."""
+    T_base_obj = scenario.T_base_obj(robot) if T_base_obj is None else T_base_obj
+    return prepare(robot, scenario.T_ee_cam, T_base_obj, scenario.points_obj, getattr(scenario, "scene", None))
+
+
+class Margins(NamedTuple):
+    """The three margins at one configuration: ``image_px`` (least over the points, px),
+    ``occlusion_m`` and ``clearance_m`` (m; ``inf`` without a scene), with the indices of the
+    point and of the body segment that attain them (``-1`` where not computed)."""
+
+    image_px: Array
+    occlusion_m: Array
+    clearance_m: Array
+    vertex: Array
+    occluded_vertex: Array
+
+
+def _v(t):
+    return jnp.stack(t)
+
+
+def _stacked(points: list) -> Array:
+    """Scalar triples as one ``(K, 3)`` array: each distance kernel then appears once in the
+    program, batched over its segments, not once per pair (a per-pair Python loop made the
+    planner's program too large to compile)."""
+    return jnp.stack([jnp.stack(p) for p in points])
+
+
+def _radii(scene: Scene, bodies: list) -> Array:
+    r = jnp.asarray(scene.link_radius_m)
+    return jnp.broadcast_to(r, (len(bodies),)) if r.ndim == 0 else r[jnp.asarray(bodies) - 1]
+
+
+def _first_min(x: Array) -> tuple[Array, Array]:
+    return jnp.min(x), jnp.argmin(x).astype(jnp.int32)
+
+
+def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, indices: bool = False) -> Margins:
+    """The image, occlusion and clearance margins at ``q`` ``(n,)`` (one FK pass)."""
+    q = jnp.asarray(q)
+    if view.scene is None:
+        if indices:
+            m, k = visibility.worst_point(robot, cam, view.image, q, border_px)
+        else:
+            m, k = visibility.min_margin_at(robot, cam, view.image, q, border_px), jnp.int32(-1)
+        inf = jnp.full((), jnp.inf, m.dtype)
+        return Margins(m, inf, inf, k, jnp.int32(-1))
+    scene = view.scene
+    segs, T_0_cam = arm_segments(robot, q, view.T_flange_cam)
+    T_cam_0 = se3.rt_inverse(T_0_cam)
+    X, Y, Z = view.image[1]
+    N = X.shape[0]
+    pixel = [point_margin(cam, *se3.rt_apply(T_cam_0, X[k], Y[k], Z[k]), border_px) for k in range(N)]
+    if indices:
+        image, vertex = visibility.first_least(pixel)
+    else:
+        image, vertex = functools.reduce(jnp.minimum, pixel), jnp.int32(-1)
+
+    # Sight lines (N, 3): the camera centre to each point, trimmed at both ends.
+    c = _v(T_0_cam.p)
+    P = jnp.stack([X, Y, Z], axis=-1)
+    d = P - c
+    u = d / jnp.maximum(safe_sqrt(jnp.sum(d * d, axis=-1)), 4 * SIGHT_TRIM_M)[:, None]
+    sa, sb = c + SIGHT_TRIM_M * u, P - SIGHT_TRIM_M * u
+    occ = jax.vmap(lambda a, b: segment_margin(scene, a, b))(sa, sb)
+    if scene.self_occlusion:
+        blockers = [s for s in segs if s.body < robot.n]
+        ba, bb = _stacked([s.a for s in blockers]), _stacked([s.b for s in blockers])
+        br = _radii(scene, [s.body for s in blockers])
+        by_link = jax.vmap(lambda a, b: jnp.min(jax.vmap(
+            lambda e0, e1, r: geometry.segment_capsule_margin(a, b, e0, e1, r))(ba, bb, br)))(sa, sb)
+        occ = jnp.minimum(occ, by_link)
+    if indices:
+        occlusion, occluded = _first_min(occ)
+    else:
+        occlusion, occluded = jnp.min(occ), jnp.int32(-1)
+
+    # The body's capsules (K + 1): the links, the mount, then the camera body.
+    w, h, length = scene.camera_size_m[0], scene.camera_size_m[1], scene.camera_size_m[2]
+    cam_a, cam_b = camera_axis(T_0_cam, length)
+    ca = _stacked([s.a for s in segs] + [cam_a])
+    cb = _stacked([s.b for s in segs] + [cam_b])
+    radius = jnp.concatenate([_radii(scene, [s.body for s in segs]), (0.5 * safe_sqrt(w * w + h * h))[None]])
+    dist = jax.vmap(lambda a, b: segment_margin(scene, a, b))(ca, cb)
+    nrm = jnp.stack(view.table_normal)
+    height = jnp.minimum(ca @ nrm, cb @ nrm) + view.table_offset
+    on_table = jnp.asarray([s.body > 1 for s in segs] + [True])  # the first link stands on the mount
+    dist = jnp.where(on_table, jnp.minimum(dist, height), dist)
+    if scene.target_is_obstacle:
+        dist = jnp.minimum(dist, jax.vmap(
+            lambda a, b: geometry.segment_box_margin(a, b, view.target_pose, view.target_half))(ca, cb))
+    clearance = jnp.min(dist - radius) - scene.clearance_m
+    return Margins(image, occlusion, clearance, vertex, occluded)
+
+
+def binding(m: Margins) -> Array:
+    """The binding margin (module notes): ``min(image_px, PX_PER_M * occlusion_m, PX_PER_M * clearance_m)``."""
+    return jnp.minimum(m.image_px, PX_PER_M * jnp.minimum(m.occlusion_m, m.clearance_m))
+
+
+def cause(m: Margins) -> Array:
+    """The ``Cause`` of an infeasible configuration (``NONE`` where feasible); the image first,
+    then occlusion, then collision where several fail."""
+    return jnp.where(m.image_px < 0, Cause.IMAGE, jnp.where(
+        m.occlusion_m < 0, Cause.OCCLUSION, jnp.where(m.clearance_m < 0, Cause.COLLISION, Cause.NONE))).astype(jnp.int32)
+
+
+def min_margin_at(robot: Robot, cam: Camera, view: View, q: Array, border_px) -> Array:
+    """The binding margin ``()`` at ``q``: ``>= 0`` where ``q`` is feasible (module notes);
+    without a scene, ``vision.visibility.min_margin_at`` (px)."""
+    if view.scene is None:
+        return visibility.min_margin_at(robot, cam, view.image, q, border_px)
+    return binding(margins_at(robot, cam, view, q, border_px))
+
+
+class PathMargins(NamedTuple):
+    """A sampled path's margins: ``min_margin`` the least pixel margin (px) and
+    ``min_occlusion_m``, ``min_clearance_m`` the least scene margins (m; ``inf`` without a
+    scene) over the valid samples; ``first_violation`` the first valid sample where any is
+    ``< 0`` (``-1``: none), its ``cause`` (a ``Cause``) and ``vertex`` (the point that leaves the
+    image or is hidden, ``-1`` for a collision or none)."""
+
+    min_margin: Array
+    first_violation: Array
+    vertex: Array
+    min_occlusion_m: Array
+    min_clearance_m: Array
+    cause: Array
+
+    @property
+    def feasible(self) -> Array:
+        return (self.min_margin >= 0) & (self.min_occlusion_m >= 0) & (self.min_clearance_m >= 0)
+
+
+def path_margins(robot: Robot, cam: Camera, view: View, q_at, S: int, border_px, valid: Array | None = None) -> PathMargins:
+    """``vision.visibility.path_margins`` with the scene's margins: the same single fused pass
+    over the ``S`` samples (block minima of the binding margin), then only the first failing
+    block re-evaluated for the first violation, its cause and point."""
+    if view.scene is None:
+        pm = visibility.path_margins(robot, cam, view.image, q_at, S, border_px, valid)
+        inf = jnp.full((), jnp.inf, pm.min_margin.dtype)
+        c = jnp.where(pm.first_violation >= 0, Cause.IMAGE, Cause.NONE).astype(jnp.int32)
+        return PathMargins(pm.min_margin, pm.first_violation, pm.vertex, inf, inf, c)
+    B = visibility.block_size(S)
+    nb = S // B
+    if valid is None:
+        valid = jnp.ones((S,), bool)
+    idx = jnp.arange(S, dtype=jnp.int32)
+    ms = jax.vmap(lambda i: margins_at(robot, cam, view, q_at(i), border_px))(idx)
+    # Each array is read by its own reduction: computed once, in a loop of its own (rule 10).
+    img = jnp.where(valid, materialize(ms.image_px), jnp.inf)
+    occ = jnp.where(valid, materialize(ms.occlusion_m), jnp.inf)
+    clr = jnp.where(valid, materialize(ms.clearance_m), jnp.inf)
+    bind = jnp.minimum(img, PX_PER_M * jnp.minimum(occ, clr))
+    m_block = jnp.min(bind.reshape(nb, B), axis=1)
+    kb = jnp.argmax(m_block < 0).astype(jnp.int32)
+    found = m_block[kb] < 0
+    idx_b = kb * B + jnp.arange(B, dtype=jnp.int32)
+    valid_b = jax.lax.dynamic_slice(valid, (kb * B,), (B,))
+    mb = jax.vmap(lambda i: margins_at(robot, cam, view, q_at(i), border_px, indices=True))(idx_b)
+    bad = (binding(mb) < 0) & valid_b
+    k_in = jnp.argmax(bad).astype(jnp.int32)
+    at = jax.tree_util.tree_map(lambda x: x[k_in], mb)
+    why = cause(at)
+    vertex = jnp.where(why == Cause.IMAGE, at.vertex, jnp.where(why == Cause.OCCLUSION, at.occluded_vertex, -1))
+    return PathMargins(
+        min_margin=jnp.min(img),
+        first_violation=jnp.where(found, kb * B + k_in, -1),
+        vertex=jnp.where(found, vertex, -1).astype(jnp.int32),
+        min_occlusion_m=jnp.min(occ),
+        min_clearance_m=jnp.min(clr),
+        cause=jnp.where(found, why, Cause.NONE).astype(jnp.int32),
+    )
