@@ -129,7 +129,7 @@ def _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, border_px, view=None)
     bound, m_samples = jnp.min(jnp.maximum(left, right), axis=-1), jnp.min(m, axis=-1)
     if view is None or view.scene is None:
         return bound, m_samples
-    ms = jax.vmap(lambda q: cell.margins_at(robot, cam, view, q, border_px))(qs)
+    ms = cell.map_samples(lambda q: cell.margins_at(robot, cam, view, q, border_px), qs)
     D = jnp.sum(delta * (L + view.scene.camera_size_m[2]), axis=-1)  # (S-1,) m: any body point's travel
     occ = jnp.maximum(ms.occlusion_m[:-1], ms.occlusion_m[1:]) - 3 * D
     clr = jnp.maximum(ms.clearance_m[:-1], ms.clearance_m[1:]) - D

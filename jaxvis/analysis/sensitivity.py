@@ -161,4 +161,7 @@ def executed_margin(theta: dict, robot: Robot, cam: Camera, scenario: Scenario, 
                                     sphere_centres=scene.sphere_centres @ E[:3, :3].T + E[:3, 3],
                                     capsule_ends=scene.capsule_ends @ E[:3, :3].T + E[:3, 3])
     view = cell.prepare(robot_t, T_ee_cam, T_obj, scenario.points_obj, scene)
-    return jnp.min(jax.vmap(lambda q: cell.min_margin_at(robot_t, cam_t, view, q, border_px))(q_path))
+    at = lambda q: cell.min_margin_at(robot_t, cam_t, view, q, border_px)  # noqa: E731
+    if scene is None:
+        return jnp.min(jax.vmap(at)(q_path))
+    return jnp.min(cell.map_samples(at, q_path))

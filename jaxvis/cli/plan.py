@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxvis.analysis.certify import certify_plan
@@ -22,8 +23,10 @@ from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_
 from jaxvis.figures import animation, image
 from jaxvis.figures.animation import write_animation
 from jaxvis.figures.plan import write_plan_figure
+from jaxvis.planning.direct import evaluate_path
 from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
 from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
+from jaxvis.scene import margins as cell
 from jaxvis.studies.runner import COMPUTE_BLOCK
 
 
@@ -94,12 +97,34 @@ def _plan_dict(p: Plan, cfg) -> dict:
     }
 
 
+def _workcell(robot, cam, sc, p: Plan, cfg) -> dict:
+    """With a scene: the plan's path's least occlusion and clearance margins (the planner's dense
+    check, per segment) and the constraint that binds (the least of the image margin, px, and
+    the scene margins at 1 px per mm). ``{}`` without a scene or a path."""
+    status = Status(int(p.status))
+    if sc.scene is None or not (status in (Status.DIRECT, Status.WAYPOINTS)
+                                or failing_waypoints(status, int(p.paper_status))):
+        return {}
+    scheme = cfg.schemes[int(p.scheme)] if status == Status.DIRECT else cfg.waypoint_scheme
+    fn = _jit(f"path.{scheme}", lambda r, c, s, a, b, k: evaluate_path(r, c, cell.scenario_view(r, s), scheme, a, b, k))
+    wp = np.asarray(p.waypoints)[: int(p.n_waypoints) + 2]
+    reps = [fn(robot, cam, sc, jnp.asarray(a), jnp.asarray(b), cfg) for a, b in zip(wp[:-1], wp[1:])]
+    image_px = min(float(r.min_margin) for r in reps)
+    occ = min(float(r.min_occlusion_m) for r in reps)
+    clr = min(float(r.min_clearance_m) for r in reps)
+    terms = {"image border": image_px, "occlusion": cell.PX_PER_M * occ, "collision": cell.PX_PER_M * clr}
+    return {"min_occlusion_m": occ, "min_clearance_m": clr, "binds": min(terms, key=terms.get),
+            "segment_occlusion_m": [float(r.min_occlusion_m) for r in reps],
+            "segment_clearance_m": [float(r.min_clearance_m) for r in reps]}
+
+
 def _stages(p: Plan, cfg) -> list:
     """The stages tried, in order, each with what it gave: ``[(stage, outcome)]``."""
     paper = Status(int(p.paper_status))
     method = Method(int(p.method))
     out = [("direct", "plan" if paper == Status.DIRECT else ("not run" if paper in (
-        Status.INVALID, Status.NOT_VISIBLE_AT_ENDS, Status.NO_IK) else "no visible move"))]
+        Status.INVALID, Status.NOT_VISIBLE_AT_ENDS, Status.OCCLUDED_AT_ENDS, Status.COLLISION_AT_ENDS, Status.NO_IK)
+        else "no visible move"))]
     if paper in (Status.WAYPOINTS, *RESCUABLE):
         out.append(("waypoints", "plan" if paper == Status.WAYPOINTS else paper.name))
     if paper in RESCUABLE:
@@ -119,6 +144,9 @@ def _print_plan(title: str, d: dict) -> None:
     print(f"\n{title}: {d['status']}, {d['waypoints']} waypoint(s), {d['scheme']} segments, "
           f"least margin {d['min_margin_px']:.1f} px, travel {d['joint_travel_rad']:.3f} rad, {d['duration_s']:.2f} s")
     print("  stages: " + "; ".join(f"{s} {o}" for s, o in d["stages"]))
+    if "binds" in d:
+        print(f"  workcell: least occlusion margin {1e3 * d['min_occlusion_m']:.1f} mm, least clearance "
+              f"{1e3 * d['min_clearance_m']:.1f} mm; binding: {d['binds']}")
     if d["stages"][-1][0] == "roadmap":
         print(f"  roadmap: {d['roadmap_nodes']} nodes, {d['roadmap_edges']} passing edges, path of "
               f"{d['waypoints_before_shortcut']} waypoint(s) before shortcutting")
@@ -186,13 +214,14 @@ def run(robot, cam, scenario, cfg, what: str, refine: RefineConfig | None = None
     calls = _Single() if chunk is None else _Batched(chunk)
     p = calls.plan(robot, cam, scenario, cfg)
     out = {"scenario": what, "border_px": float(cfg.border_px), "plan": _plan_dict(p, cfg)}
+    out["plan"].update(_workcell(robot, cam, scenario, p, cfg))
     print(what)
     _print_plan("planned", out["plan"])
     final = p
     if refine is not None:
         r = calls.refine(robot, cam, scenario, p, cfg, refine)
         final = r.plan
-        out["refined"] = {**_plan_dict(r.plan, cfg), "margin_before_px": float(r.margin_before_px),
+        out["refined"] = {**_plan_dict(r.plan, cfg), **_workcell(robot, cam, scenario, r.plan, cfg), "margin_before_px": float(r.margin_before_px),
                           "margin_after_px": float(r.margin_after_px), "dropped": int(r.dropped),
                           "ceiling_px": float(r.ceiling_px), "rescued": bool(r.rescued), "changed": bool(r.moved)}
         if Status(int(p.status)) == Status.WAYPOINTS or bool(r.rescued):

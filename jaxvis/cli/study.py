@@ -20,7 +20,7 @@ def _add_study_options(p, out_default: str) -> None:
     p.add_argument("--seed", type=int, default=0, help="random stream (default 0)")
     p.add_argument("--out", default=out_default, help=f"study directory (default ./{out_default})")
     p.add_argument("--chunk", type=int, default=None, help="scenarios per result file (default 10,000)")
-    p.add_argument("--config", default=None, help="TOML file: [robot] [camera] [scenarios] [plan] [plan.servo] (jaxvis.studies.config)")
+    p.add_argument("--config", default=None, help="TOML file: [robot] [camera] [scenarios] [plan] [scene] [plan.servo] (jaxvis.studies.config)")
     p.add_argument("--resume", action="store_true", help="continue the study in --out (same configuration)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_device_options(p)

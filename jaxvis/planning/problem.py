@@ -204,8 +204,9 @@ def check_scene(robot: Robot, scene) -> None:
         return
     if not isinstance(scene, Scene):
         raise ValueError(f"scenario.scene: need a jaxvis.Scene (Scene.create) or None, got {type(scene).__name__}")
+    batch = np.ndim(scene.table_z)  # the leading axes of a batch of scenes
     r = np.asarray(scene.link_radius_m)
-    if r.ndim and r.shape[-1] != robot.n:
+    if r.ndim > batch and r.shape[-1] != robot.n:
         raise ValueError(f"scenario.scene.link_radius_m: need one radius or {robot.n} (one per joint), got shape {r.shape}")
     for name in ("box_poses", "sphere_centres", "capsule_ends", "table_z", "link_radius_m", "camera_size_m", "clearance_m"):
         x = np.asarray(getattr(scene, name), float)

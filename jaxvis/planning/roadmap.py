@@ -110,12 +110,14 @@ def _segments_check(robot, cam, view, cfg: PlanConfig, qa, qb, S: int):
         # timing is not needed here and cost as much as the samples.
         def one(a, b):
             return jax.vmap(lambda si: cell.min_margin_at(robot, cam, view, a + si * (b - a), cfg.border_px))(s)
+    if view.scene is not None:  # the scene's kernels hold per-sample intermediates: edges in batches
+        m = cell.map_samples(lambda ab: one(*ab), (qa, qb), max(1, cell.SCENE_BATCH * 32 // S))
+        return jnp.min(m, axis=-1) >= SCENE_BUFFER
     # (E, S) margins in a loop of their own, then the minimum per edge (jaxvis._xla rule 10:
-    # fused into the reduction, the samples ran 5x slower). With a scene an edge must clear by
-    # ``SCENE_BUFFER``: a path that only grazes an obstacle at these samples (a shortest path
-    # hugs it) is often refused by the final check's denser ones.
-    need = 0.0 if view.scene is None else SCENE_BUFFER
-    return jnp.min(materialize(jax.vmap(one)(qa, qb)), axis=-1) >= need
+    # fused into the reduction, the samples ran 5x slower). With a scene (above) an edge must
+    # clear by ``SCENE_BUFFER``: a path that only grazes an obstacle at these samples (a
+    # shortest path hugs it) is often refused by the final check's denser ones.
+    return jnp.min(materialize(jax.vmap(one)(qa, qb)), axis=-1) >= 0
 
 
 def _finish(robot, cam, view, cfg: PlanConfig, q_path, count, ok_pairs_of) -> tuple:
@@ -263,7 +265,8 @@ def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     ok_cand = jnp.concatenate([(sol_valid & seen[:, None]).reshape(-1), servo_ok])
     ok_cand = ok_cand & jnp.all(jnp.isfinite(q_cand), axis=-1)
     if view.scene is not None:  # nodes where the arm is clear and nothing hides the target
-        ok_cand = ok_cand & jax.vmap(lambda q: cell.min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_cand)
+        ok_cand = ok_cand & cell.map_samples(lambda q: cell.min_margin_at(robot, cam, view, q, cfg.border_px) >= 0,
+                                             q_cand, 4 * cell.SCENE_BATCH)
     # ``nodes`` of the good candidates, at random (noise in [0, 1) below the validity bit).
     score = ok_cand.astype(dt) + jax.random.uniform(k_pick, ok_cand.shape, dt)
     _, chosen = jax.lax.top_k(score, rc.nodes)

@@ -47,6 +47,17 @@ from jaxvis.vision.camera import Camera, point_margin
 PX_PER_M = 1000.0
 #: A sight line stops this short of the camera and of the target point (m).
 SIGHT_TRIM_M = 1e-3
+#: Samples evaluated together when a scene is checked along a path (``lax.map``'s batch): the
+#: distance kernels' intermediates (a box's candidate points, per capsule and per sight line)
+#: are held for every sample evaluated at once, and a planner block of 256 tasks x 32 paths x
+#: 256 samples at once asked for 34 GB.
+SCENE_BATCH = 8
+
+
+def map_samples(fn, xs, batch: int = SCENE_BATCH):
+    """``fn`` over the leading axis of ``xs`` in sequential batches of ``batch`` (``vmap``
+    inside a batch): the scene's per-sample work with bounded memory."""
+    return jax.lax.map(fn, xs, batch_size=batch)
 
 
 class Cause(enum.IntEnum):
@@ -262,7 +273,7 @@ def path_margins(robot: Robot, cam: Camera, view: View, q_at, S: int, border_px,
     if valid is None:
         valid = jnp.ones((S,), bool)
     idx = jnp.arange(S, dtype=jnp.int32)
-    ms = jax.vmap(lambda i: margins_at(robot, cam, view, q_at(i), border_px))(idx)
+    ms = map_samples(lambda i: margins_at(robot, cam, view, q_at(i), border_px), idx)
     # Each array is read by its own reduction: computed once, in a loop of its own (rule 10).
     img = jnp.where(valid, materialize(ms.image_px), jnp.inf)
     occ = jnp.where(valid, materialize(ms.occlusion_m), jnp.inf)

@@ -1,6 +1,6 @@
 """A study's configuration: what a TOML file may say, its defaults, and the models it builds.
 
-A study file has four tables and one top-level key, every one optional::
+A study file has up to five tables and one top-level key, every one optional::
 
     dtype = "float32"                  # or "float64"
 
@@ -35,6 +35,10 @@ A study file has four tables and one top-level key, every one optional::
     [plan.roadmap]                     # fields of jv.RoadmapConfig (where the paper's method gives up)
     nodes = 96
     roadmap = true                     # false (and branch_waypoints = false): the paper's method alone
+
+    [scene]                            # optional: a workcell per task (jaxvis.studies.clutter)
+    table = "under_target"
+    obstacles = 4                      # random boxes around each task's target
 
 ``resolve`` fills in every default, so the resolved dictionary (kept in a study's manifest,
 hashed to recognise the study) says everything that decides the results. Errors name the key
@@ -179,8 +183,18 @@ def resolve(user: dict | None, base_dir=None) -> dict:
     if not isinstance(user, dict):
         raise ConfigError(f"config: expected a table of settings, got {type(user).__name__}")
     for section, body in user.items():
+        if section == "scene":  # only where the file has one: studies without it keep their digest
+            if not isinstance(body, dict):
+                raise ConfigError(f"config: [scene] must be a table, got {body!r}")
+            from jaxvis.studies.clutter import check_options as check_scene
+
+            try:
+                out["scene"] = check_scene(body)
+            except ValueError as e:
+                raise ConfigError(f"config: scene.{e}") from None
+            continue
         if section not in out:
-            raise ConfigError(f"config: unknown key {section!r}; known: {sorted(out)}")
+            raise ConfigError(f"config: unknown key {section!r}; known: {sorted(out) + ['scene']}")
         if section == "dtype":
             if body not in ("float32", "float64"):
                 raise ConfigError(f"config: dtype must be 'float32' or 'float64', got {body!r}")
@@ -396,6 +410,7 @@ class Models:
     scenario_options: dict
     plan: PlanConfig
     dtype: str
+    scene: dict | None = None  # the [scene] table (studies.clutter), None: no workcell
 
 
 def build(resolved: dict) -> Models:
@@ -411,7 +426,7 @@ def build(resolved: dict) -> Models:
     _check_models(resolved)
     plan = plan_config(resolved["plan"])
     opts = {k: (tuple(v) if isinstance(v, list) else v) for k, v in resolved["scenarios"].items()}
-    return Models(robot, cam, opts, plan, resolved["dtype"])
+    return Models(robot, cam, opts, plan, resolved["dtype"], resolved.get("scene"))
 
 
 def _build_robot(spec: dict, dtype):

@@ -53,7 +53,7 @@ SUCCESS = ("DIRECT", "WAYPOINTS")
 _METHOD_COLUMNS = ("method", "paper_status", "roadmap_nodes", "roadmap_edges", "waypoints_before_shortcut",
                    "joint_travel")
 #: Tasks no planner can solve whatever it searches: they do not count against "solvable planned".
-UNSOLVABLE = ("NOT_VISIBLE_AT_ENDS", "NO_IK", "INVALID")
+UNSOLVABLE = ("NOT_VISIBLE_AT_ENDS", "OCCLUDED_AT_ENDS", "COLLISION_AT_ENDS", "NO_IK", "INVALID")
 
 
 def _method_stats(status, n_wp, cols: dict) -> dict:

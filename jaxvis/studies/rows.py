@@ -12,7 +12,8 @@ from jaxvis.planning.status import Method, Status
 
 #: One row per scenario, then the generator's drawn parameters (``scenarios.Sample.params``)
 #: and, in a sweep, ``sweep_index`` and the swept value under its own name. Where no path was
-#: produced (``NO_IK``, ``NOT_VISIBLE_AT_ENDS``, ``INVALID``, ``SERVO_FAILED``) margins, travel
+#: produced (``NO_IK``, ``NOT_VISIBLE_AT_ENDS``, ``OCCLUDED_AT_ENDS``, ``COLLISION_AT_ENDS``,
+#: ``INVALID``, ``SERVO_FAILED``) margins, travel
 #: and duration are NaN, ``branch`` -1, ``scheme`` null and ``n_waypoints`` 0 (so too for
 #: ``NO_PATH_FOUND`` where the paper's method left no waypoints, i.e. its servo failed).
 COLUMNS = {
@@ -57,7 +58,8 @@ CERTIFY_COLUMNS = {
 def _no_path(status, paper_status=None):
     """Rows without a path: no plan and no failing waypoints either."""
     status = np.asarray(status)
-    none = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.INVALID, Status.SERVO_FAILED])
+    none = np.isin(status, [Status.NO_IK, Status.NOT_VISIBLE_AT_ENDS, Status.OCCLUDED_AT_ENDS, Status.COLLISION_AT_ENDS,
+                            Status.INVALID, Status.SERVO_FAILED])
     if paper_status is not None:
         none |= (status == Status.NO_PATH_FOUND) & (np.asarray(paper_status) == Status.SERVO_FAILED)
     return none

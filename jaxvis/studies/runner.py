@@ -44,8 +44,8 @@ from jaxvis.batch.certify import certify_batch
 from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.refine import refine_batch
 from jaxvis.planning.problem import validate
+from jaxvis.studies import clutter, scenarios
 from jaxvis.studies import config as studyconfig
-from jaxvis.studies import scenarios
 from jaxvis.studies.config import ConfigError
 from jaxvis.studies.results import MANIFEST, RESULTS, StudyError, completed, read_manifest, summarize
 from jaxvis.studies.rows import CERTIFY_COLUMNS, COLUMNS, REFINE_COLUMNS, table
@@ -86,7 +86,7 @@ def study_tasks(out, ids) -> tuple:
     models = studyconfig.build(m["config"])
     parts = [scenarios.random(models.robot, models.camera, 1, m["seed"], i, **models.scenario_options) for i in ids]
     scs = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *parts)
-    return models.robot, models.camera, models.plan, scs
+    return models.robot, models.camera, models.plan, clutter.with_clutter(models.robot, scs, ids, m["seed"], models.scene)
 
 
 def parse_values(text: str) -> tuple:
@@ -295,6 +295,8 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
             lo, hi = k * chunk, min(n, (k + 1) * chunk)
             smp = scenarios.sample(models.robot, models.camera, hi - lo, seed, lo, devices, **models.scenario_options)
             smp = type(smp)(*jax.tree_util.tree_map(np.asarray, tuple(smp)))
+            smp = smp._replace(scenario=clutter.with_clutter(models.robot, smp.scenario, np.arange(lo, hi), seed,
+                                                             models.scene))
             for j in todo:
                 cam_j, cfg_j = variants[j]
                 plans = plan_batch(models.robot, cam_j, smp.scenario, cfg_j, chunk=COMPUTE_BLOCK, devices=devices)

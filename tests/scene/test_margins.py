@@ -98,7 +98,8 @@ def test_self_occlusion_by_the_upper_arm():
 
 def test_a_forearm_through_the_table_is_rejected():
     """A joint-linear move whose forearm swings below the table top between two clear ends:
-    the path fails by collision, at the sample where the reference finds it too."""
+    the path fails, with the least clearance the reference finds at the same samples (the
+    target is out of view here too: the image is the first cause, so the clearance is checked)."""
     robot = jv.robots.crs_a465()
     _, cam, sc = overhead_task(*DIRECT_CASE)
     cfg = jv.PlanConfig(samples=64)
@@ -120,13 +121,18 @@ def test_a_forearm_through_the_table_is_rejected():
     path = jax.jit(lambda v, a, b: evaluate_path(robot, cam, v, "linear", a, b, cfg))
     r = path(view, jnp.asarray(q0), jnp.asarray(q1))
     assert not bool(r.passes)
-    assert int(r.first_violation_cause) == cell.Cause.COLLISION
-    assert float(r.min_clearance_m) < 0
+    seg = segment(robot, "linear", jnp.asarray(q0), jnp.asarray(q1), cfg)
+    qs = jax.vmap(lambda si: seg.at(jnp.asarray(q0), jnp.asarray(q1), si))(jv.motion.profiles.dense_s(64, jnp.float64))
+    ref = min(np_workcell_margins(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene, q)[1] for q in np.asarray(qs))
+    np.testing.assert_allclose(float(r.min_clearance_m), ref, atol=1e-9)
+    assert ref < 0
+    ends = [np_workcell_margins(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene, q)[1] for q in (q0, q1)]
+    assert min(ends) > 0  # clear at both ends, in collision between them
     # The same move with the table lowered below the dip passes.
     clear = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj,
                          dataclasses.replace(scene, table_z=jnp.asarray(lows.min() - 0.05)))
     r = path(clear, jnp.asarray(q0), jnp.asarray(q1))
-    assert float(r.min_clearance_m) > 0 and int(r.first_violation_cause) != cell.Cause.COLLISION
+    assert float(r.min_clearance_m) > 0
 
 
 def test_margins_have_finite_gradients():
@@ -143,9 +149,12 @@ def test_margins_have_finite_gradients():
     assert np.all(np.isfinite(gq)) and np.any(gq != 0)
     for leaf in jax.tree_util.tree_leaves(gs):
         assert np.all(np.isfinite(leaf))
-    # Central differences of the clearance along q agree with the gradient.
+    # Central differences of the clearance along q agree with the gradient (a sphere: a smooth
+    # distance with one closest capsule, away from the kinks of a box's faces and edges).
+    ball = jv.Scene.create(spheres=[(P_OBJ + [0.1, 0.1, 0.2], 0.03)], target_is_obstacle=False)
+
     def clear(q):
-        view = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene)
+        view = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, ball)
         return cell.margins_at(robot, cam, view, q, BORDER).clearance_m
 
     q = jnp.asarray(sc.q_initial)

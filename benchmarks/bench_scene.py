@@ -1,0 +1,82 @@
+"""The workcell's cost: direct-move evaluation samples per second with and without a scene.
+
+    python benchmarks/bench_scene.py [--n 2000] [--repeats 3] [--json FILE]
+
+The ``jaxvis bench`` evaluation workload (``evaluate_direct`` over ``--n`` scenarios x 8
+branches x 4 joint schemes x 256 samples, float32, the CRS A465 and a 3 mm XC-HR70, one
+device) three ways: no scene (the image alone); a scene without obstacles (the table under
+the target, the arm's 6 links as capsules checked for self-occlusion and against the table and
+the target, the camera body); and that scene with 4 boxes around the target. The figures of
+issue 20 are the second's overhead over the first (target: at most 25 %) and the third's rate
+(target: 20 M samples/s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxvis as jv
+from jaxvis.bench.report import results_path, write_json
+from jaxvis.bench.timing import environment, measure
+from jaxvis.bench.workloads import JOINT_SCHEMES, direct_scenarios
+
+
+def _scene(sc, robot, n: int, boxes: int, dtype):
+    """Every scenario's workcell: the table at its target's lowest vertex, ``boxes`` boxes of
+    10 cm around the target (a ring 0.25 m out, 30 cm tall, standing on the table)."""
+    T = np.asarray(jax.jit(jax.vmap(lambda s: s.T_base_obj(robot)))(sc), float)
+    pts = np.einsum("nij,kj->nki", T[:, :3, :3], np.asarray(jv.target.paper_cube(), float)) + T[:, None, :3, 3]
+    centre, table = pts.mean(axis=1), pts[:, :, 2].min(axis=1)
+    poses = np.tile(np.eye(4), (n, boxes, 1, 1))
+    for k in range(boxes):
+        a = 2 * np.pi * k / max(boxes, 1)
+        poses[:, k, :3, 3] = centre + [0.25 * np.cos(a), 0.25 * np.sin(a), 0.0]
+        poses[:, k, 2, 3] = table + 0.15
+    cell = jv.Scene.create(boxes=[(np.eye(4), (0.1, 0.1, 0.3))] * boxes, table_z=0.0, dtype=dtype)
+    arr = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    rep = lambda x: jnp.broadcast_to(x, (n,) + x.shape)  # noqa: E731
+    return dataclasses.replace(cell, box_poses=arr(poses), box_half_extents=rep(cell.box_half_extents),
+                               sphere_centres=rep(cell.sphere_centres), sphere_radii=rep(cell.sphere_radii),
+                               capsule_ends=rep(cell.capsule_ends), capsule_radii=rep(cell.capsule_radii),
+                               table_z=arr(table), link_radius_m=rep(cell.link_radius_m),
+                               camera_size_m=rep(cell.camera_size_m), clearance_m=rep(cell.clearance_m))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--n", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", default=None, help="default benchmarks/results/scene.json")
+    args = ap.parse_args(argv)
+    args.json = args.json or results_path("scene", 1)
+    dt = jnp.float32
+    robot = jv.robots.crs_a465(dtype=dt)
+    cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=dt)
+    cfg = jv.PlanConfig(schemes=JOINT_SCHEMES, samples=256, max_frames=0)
+    sc = direct_scenarios(robot, args.n, dtype=dt)
+    work = args.n * 8 * len(JOINT_SCHEMES) * cfg.samples
+    fn = lambda r, c, s: jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))(r, c, s, cfg)  # noqa: E731
+    rows = {}
+    for name, boxes in (("image alone", None), ("scene, no obstacles", 0), ("scene, 4 boxes", 4)):
+        s = sc if boxes is None else dataclasses.replace(sc, scene=_scene(sc, robot, args.n, boxes, dt))
+        m = measure(fn, robot, cam, s, repeats=args.repeats)
+        m.pop("_compiled")
+        rows[name] = {**m, "samples_per_s": work / m["median_s"]}
+        print(f"{name:22s} {work / m['median_s'] / 1e6:8.2f} M samples/s   median {m['median_s']:.3f} s   "
+              f"compile {m['compile_s']:.1f} s", flush=True)
+    base = rows["image alone"]["median_s"]
+    print(f"scene without obstacles: +{100 * (rows['scene, no obstacles']['median_s'] / base - 1):.0f} % "
+          f"evaluation time (target <= 25 %); 4 boxes: {rows['scene, 4 boxes']['samples_per_s'] / 1e6:.2f} M "
+          f"samples/s (target >= 20 M)")
+    write_json(args.json, {"environment": environment(), "n": args.n, "samples_per_path": cfg.samples, "rows": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
