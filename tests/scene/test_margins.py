@@ -165,6 +165,7 @@ def test_margins_have_finite_gradients():
 
 
 # --------------------------------------------------------------------------- the planner
+# (End to end: the planner with a scene compiles for minutes in float64, so the full suite's.)
 
 
 @pytest.fixture(scope="module")
@@ -199,6 +200,7 @@ def _recheck(robot, sc, plan, cfg, per_segment=48):
     return worst
 
 
+@pytest.mark.slow
 def test_a_box_that_hides_a_vertex_halfway_is_gone_around(planner):
     robot, cam, cfg, plan = planner
     _, _, sc = overhead_task(*DIRECT_CASE)
@@ -222,6 +224,7 @@ def test_a_box_that_hides_a_vertex_halfway_is_gone_around(planner):
     assert occ > 0 and clr > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["direct", "waypoints"])
 def test_accepted_paths_of_each_stage_pass_the_reference(planner, case):
     """A scene that does not get in the way: the plan is the one without it, and its path
@@ -237,6 +240,7 @@ def test_accepted_paths_of_each_stage_pass_the_reference(planner, case):
     assert occ > 0 and clr > 0
 
 
+@pytest.mark.slow
 def test_ends_blocked_or_colliding_get_their_statuses(planner):
     robot, cam, cfg, plan = planner
     _, _, sc = overhead_task(*DIRECT_CASE)
