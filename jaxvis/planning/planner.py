@@ -12,6 +12,7 @@ each only on what the earlier ones left.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -99,6 +100,15 @@ def ends_status(robot: Robot, cam: Camera, scenario: Scenario, border_px, direct
 
 def _finite(tree) -> Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def _valid_input(scenario: Scenario) -> Array:
+    """Every number of the scenario finite; a scene's table may be ``-inf`` (none), not NaN."""
+    ok = _finite(dataclasses.replace(scenario, scene=None))
+    if scenario.scene is None:
+        return ok
+    table = scenario.scene.table_z
+    return ok & _finite(dataclasses.replace(scenario.scene, table_z=jnp.zeros_like(table))) & ~jnp.any(jnp.isnan(table))
 
 
 class WaypointStage(NamedTuple):
@@ -236,7 +246,7 @@ def assemble(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
     servo_ok = res.converged & ~res.lost_view & ~res.nan
     ends = ends_status(robot, cam, scenario, cfg.border_px, direct)
     status = jnp.where(
-        ~_finite(scenario),
+        ~_valid_input(scenario),
         Status.INVALID,
         jnp.where(
             ends >= 0,

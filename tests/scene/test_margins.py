@@ -238,6 +238,9 @@ def test_accepted_paths_of_each_stage_pass_the_reference(planner, case):
     np.testing.assert_array_equal(np.asarray(p.waypoints), np.asarray(plain.waypoints))
     occ, clr = _recheck(robot, dataclasses.replace(sc, scene=far), p, cfg)
     assert occ > 0 and clr > 0
+    # No table (table_z = -inf): a valid scene, not an INVALID input.
+    bare = jv.Scene.create(boxes=[(_pose([-0.6, 0.6, 0.2]), (0.1, 0.1, 0.4))])
+    assert int(plan(dataclasses.replace(sc, scene=bare)).status) == int(plain.status)
 
 
 @pytest.mark.slow
