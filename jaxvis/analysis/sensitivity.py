@@ -156,10 +156,7 @@ def executed_margin(theta: dict, robot: Robot, cam: Camera, scenario: Scenario, 
     T_obj = T_base_obj @ se3.exp_twist(theta["target"])
     scene = scenario.scene
     if scene is not None:
-        E = se3.exp_twist(theta["obstacles"])
-        scene = dataclasses.replace(scene, box_poses=jnp.einsum("ij,bjk->bik", E, scene.box_poses),
-                                    sphere_centres=scene.sphere_centres @ E[:3, :3].T + E[:3, 3],
-                                    capsule_ends=scene.capsule_ends @ E[:3, :3].T + E[:3, 3])
+        scene = scene.moved(se3.exp_twist(theta["obstacles"]))
     view = cell.prepare(robot_t, T_ee_cam, T_obj, scenario.points_obj, scene)
     at = lambda q: cell.min_margin_at(robot_t, cam_t, view, q, border_px)  # noqa: E731
     if scene is None:

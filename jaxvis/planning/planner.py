@@ -29,7 +29,7 @@ from jaxvis.planning.status import RESCUABLE, Method, Status
 from jaxvis.planning.waypoints import compact, split_recursively
 from jaxvis.scene import margins as cell
 from jaxvis.vision.camera import Camera
-from jaxvis.vision.visibility import pose_margin
+from jaxvis.vision.visibility import min_margin_at, pose_margin
 
 
 class Plan(NamedTuple):
@@ -72,7 +72,7 @@ class Plan(NamedTuple):
 def ends_visible(robot: Robot, cam: Camera, scenario: Scenario, border_px) -> Array:
     """The target fully in view (with ``border_px``) at the start and in the goal view."""
     view = cell.scenario_view(robot, scenario)
-    start = cell.margins_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px).image_px
+    start = min_margin_at(robot, cam, view.image, jnp.asarray(scenario.q_initial), border_px)  # the image alone
     goal = pose_margin(cam, scenario.T_cam_obj_goal, scenario.points_obj, border_px)
     return (start >= 0) & (goal >= 0)
 

@@ -25,7 +25,6 @@ the scene margins ``inf``: the same program as before the workcell existed.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import functools
 from typing import NamedTuple
@@ -86,17 +85,6 @@ class View(NamedTuple):
     target_half: Array | None = None
 
 
-def _moved(scene: Scene, T_0_base: Array) -> Scene:
-    """The obstacles expressed in the frame ``T_0_base`` maps the base frame to."""
-    R, t = T_0_base[:3, :3], T_0_base[:3, 3]
-    return dataclasses.replace(
-        scene,
-        box_poses=jnp.einsum("ij,bjk->bik", T_0_base, scene.box_poses),
-        sphere_centres=scene.sphere_centres @ R.T + t,
-        capsule_ends=scene.capsule_ends @ R.T + t,
-    )
-
-
 def prepare(robot: Robot, T_ee_cam: Array, T_base_obj: Array, points_obj: Array, scene: Scene | None = None) -> View:
     """The view of ``vision.visibility.prepare_view`` and, with a ``scene``, the workcell in the
     link-0 frame (``T_base`` may place the arm anywhere in the cell)."""
@@ -111,7 +99,7 @@ def prepare(robot: Robot, T_ee_cam: Array, T_base_obj: Array, points_obj: Array,
     return View(
         image=image,
         T_flange_cam=se3.rt_from_matrix(jnp.asarray(T_ee_cam)),
-        scene=_moved(scene, T_0_base),
+        scene=scene.moved(T_0_base),
         table_normal=(T_base_0[2, 0], T_base_0[2, 1], T_base_0[2, 2]),
         table_offset=T_base_0[2, 3] - scene.table_z,
         target_pose=T_0_base @ jnp.asarray(T_base_obj) @ T_obj_box,
@@ -132,8 +120,8 @@ def scenario_view(robot: Robot, scenario, T_base_obj: Array | None = None) -> Vi
 
 class Margins(NamedTuple):
     """The three margins at one configuration: ``image_px`` (least over the points, px),
-    ``occlusion_m`` and ``clearance_m`` (m; ``inf`` without a scene), with the indices of the
-    point and of the body segment that attain them (``-1`` where not computed)."""
+    ``occlusion_m`` and ``clearance_m`` (m; ``inf`` without a scene), with ``vertex`` and
+    ``occluded_vertex`` the points that attain the first two (``-1`` where not computed)."""
 
     image_px: Array
     occlusion_m: Array

@@ -126,6 +126,17 @@ class Scene:
                      clearance_m=jnp.asarray(float(clearance_m), dt), self_occlusion=self_occlusion,
                      target_is_obstacle=target_is_obstacle)
 
+    def moved(self, T_a_base: Array) -> Scene:
+        """The obstacles expressed in frame ``a`` (``T_a_base`` maps base-frame points there; a
+        pose error applied on the left, or the arm's link-0 frame). ``table_z`` stays the base's."""
+        R, t = T_a_base[:3, :3], T_a_base[:3, 3]
+        return dataclasses.replace(
+            self,
+            box_poses=jnp.einsum("ij,bjk->bik", T_a_base, self.box_poses),
+            sphere_centres=self.sphere_centres @ R.T + t,
+            capsule_ends=self.capsule_ends @ R.T + t,
+        )
+
     @property
     def n_obstacles(self) -> int:
         return self.box_poses.shape[0] + self.sphere_centres.shape[0] + self.capsule_ends.shape[0]
