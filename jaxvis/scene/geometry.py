@@ -29,7 +29,6 @@ import itertools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jaxvis._types import Array
 from jaxvis._xla import safe_sqrt
@@ -240,57 +239,70 @@ def box_signed_distance(x: Array, T_world_box: Array, half_extents: Array) -> Ar
 # The six face lines. For face f = (axis i, sign s) the signed plane distance of a box-frame
 # point y is s y_i - h_i, so along y0 + t d it is the line a_f + b_f t with a_f = s y0_i - h_i and
 # b_f = s d_i. Per pair (f, g), the crossing num = den t has num = a_g - a_f, den = b_f - b_g:
-# num = sum_k _PAIR_Y[k] y0_k + _PAIR_H[k] h_k and den = -sum_k _PAIR_Y[k] d_k.
+# num = sum_k Y[k] y0_k + H[k] h_k and den = -sum_k Y[k] d_k, with (Y, H) the pair's entry of
+# _PAIRS (coefficients 0 or +-1, whose zero terms are left out of the program).
 _FACES = [(i, s) for i in range(3) for s in (1.0, -1.0)]
-_FACE_AXIS = np.array([[1.0 if i == k else 0.0 for i, _ in _FACES] for k in range(3)])  # (3, 6)
-_FACE_SIGN = np.array([s for _, s in _FACES])  # (6,)
-_PAIR_Y = np.zeros((3, 15))
-_PAIR_H = np.zeros((3, 15))
-for _n, ((_if, _sf), (_ig, _sg)) in enumerate(itertools.combinations(_FACES, 2)):
-    _PAIR_Y[_ig, _n] += _sg
-    _PAIR_Y[_if, _n] -= _sf
-    _PAIR_H[_ig, _n] -= 1.0
-    _PAIR_H[_if, _n] += 1.0
-# Per candidate of ``_depth_t`` (the ends t = 0 and 1, then the 15 crossings): an end's are 0.
-_CAND_Y = np.concatenate([np.zeros((3, 2)), _PAIR_Y], axis=1)
-_CAND_H = np.concatenate([np.zeros((3, 2)), _PAIR_H], axis=1)
+_PAIRS = []
+for (_if, _sf), (_ig, _sg) in itertools.combinations(_FACES, 2):
+    _y, _h = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    _y[_ig] += _sg
+    _y[_if] -= _sf
+    _h[_ig] -= 1.0
+    _h[_if] += 1.0
+    _PAIRS.append((tuple(_y), tuple(_h)))
 # The 26 sign patterns of a point outside the box: per axis below (-1), within (0) or above (+1)
-# its slab. _PATTERN_ON: the axis contributes to the distance; _PATTERN_SIDE: on which side.
+# its slab; an axis with 0 does not contribute to the distance.
 _PATTERNS = [p for p in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(p)]
-_PATTERN_SIDE = np.array(_PATTERNS).T  # (3, 26)
-_PATTERN_ON = np.abs(_PATTERN_SIDE)
+
+# The candidate searches below are select chains over Python lists of candidates, each an
+# array of the inputs' shape: elementwise loops that vectorize. (A last axis of candidates
+# with ``argmin`` and a gather was a reduction running the candidates as scalar code, ~5x
+# slower: ``jaxvis._xla`` rule 10.)
 
 
-def _along(y0, d, t):
-    """The box-frame point ``y0 + t d`` (triples; ``t`` may be an array of candidates)."""
-    return tuple(y0[k] + d[k] * t for k in range(3))
+def _lin(coef, u):
+    """``sum_k coef[k] u[k]`` for static coefficients: only the non-zero terms, no unit products."""
+    out = None
+    for c, x in zip(coef, u):
+        if c:
+            term = x if c == 1 else -x if c == -1 else c * x
+            out = term if out is None else out + term
+    return 0.0 * u[0] if out is None else out
 
 
-def _col(u):
-    """Per-instance scalars as columns against an axis of candidates."""
-    return tuple(c[..., None] for c in u)
+def _depth_at(y0, d, h, t):
+    return _max([jnp.abs(y0[k] + d[k] * t) - h[k] for k in range(3)])
 
 
 def _depth_t(y0, d, h, eps, floor):
     """Where ``t -> max_i |y_i(t)| - h_i`` is least on ``[0, 1]`` (box frame, no gradient): as the
     maximum of the six face lines it is convex and piecewise linear, so the least is at 0, 1 or
-    a crossing of two lines. Returns the winning candidate's index: 0 for t = 0, 1 for t = 1,
-    2 + n for crossing n (a pair of ``itertools.combinations(_FACES, 2)``)."""
-    y0c, dc, hc = _col(y0), _col(d), _col(h)
-    dtype = y0c[0].dtype
-    cy, ch = jnp.asarray(_PAIR_Y, dtype), jnp.asarray(_PAIR_H, dtype)
-    num = _sum([cy[k] * y0c[k] + ch[k] * hc[k] for k in range(3)])
-    den = -_sum([cy[k] * dc[k] for k in range(3)])
-    # Two lines of (nearly) equal slope have no crossing worth keeping: where it would be the
-    # least, the function is flat to within eps |d| there and a neighbouring candidate has it.
-    ok = jnp.abs(den) > jnp.maximum(eps * (jnp.abs(dc[0]) + jnp.abs(dc[1]) + jnp.abs(dc[2])), floor)
-    # Only crossings within [0, 1] count; the others become t = 0, which index 0 wins ties with.
-    within = ok & (num * den >= 0.0) & (jnp.abs(num) <= jnp.abs(den))
-    t = jnp.where(within, num, 0.0) / jnp.where(ok, den, 1.0)
-    ends = jnp.broadcast_to(jnp.asarray([0.0, 1.0], dtype), t.shape[:-1] + (2,))
-    t = jnp.concatenate([ends, t], axis=-1)
-    y = _along(y0c, dc, t)
-    return jnp.argmin(_max([jnp.abs(y[k]) - hc[k] for k in range(3)]), axis=-1)
+    a crossing of two lines. Returns the winner as ``(Y, H, end)``: a crossing's coefficients
+    (``_PAIRS``; zeros for an end) and, for an end, its ``t`` (0 or 1)."""
+    zero = 0.0 * y0[0]
+    best, end = _depth_at(y0, d, h, zero), zero
+    val = _depth_at(y0, d, h, zero + 1.0)
+    take = val < best
+    best, end = jnp.where(take, val, best), jnp.where(take, 1.0, end)
+    cy, ch = [zero] * 3, [zero] * 3
+    size = jnp.abs(d[0]) + jnp.abs(d[1]) + jnp.abs(d[2])
+    thresh = jnp.maximum(eps * size, floor)
+    for Y, H in _PAIRS:
+        num = _lin(Y, y0) + _lin(H, h)
+        den = -_lin(Y, d)
+        # Two lines of (nearly) equal slope have no crossing worth keeping: where it would be
+        # the least, the function is flat to within eps |d| there and a neighbouring candidate has it.
+        ok = jnp.abs(den) > thresh
+        # Only crossings within [0, 1] count; the others become t = 0, which t = 0 wins ties with.
+        within = ok & (num * den >= 0.0) & (jnp.abs(num) <= jnp.abs(den))
+        t = jnp.where(within, num, 0.0) / jnp.where(ok, den, 1.0)
+        val = _depth_at(y0, d, h, t)
+        take = val < best
+        best = jnp.where(take, val, best)
+        cy = [jnp.where(take, Y[k], cy[k]) for k in range(3)]
+        ch = [jnp.where(take, H[k], ch[k]) for k in range(3)]
+        end = jnp.where(take, 0.0, end)
+    return cy, ch, end
 
 
 def _outside_t(y0, d, h, eps):
@@ -301,22 +313,33 @@ def _outside_t(y0, d, h, eps):
     patterns' quadratics. ``g`` is evaluated at all 34 and the least taken: no derivative's sign
     is tested (one of those, at a kink, flipped by rounding in float32 and moved the point).
     """
-    y0c, dc, hc = _col(y0), _col(d), _col(h)
-    dtype = y0c[0].dtype
-    size = dc[0] * dc[0] + dc[1] * dc[1] + dc[2] * dc[2]
-    axis, sign = jnp.asarray(_FACE_AXIS, dtype), jnp.asarray(_FACE_SIGN, dtype)
-    ys, ds, hs = (_sum([axis[k] * u[k] for k in range(3)]) for u in (y0c, dc, hc))
-    ok = ds * ds > eps**2 * size
-    kinks = jnp.where(ok, sign * hs - ys, 0.0) / jnp.where(ok, ds, 1.0)
-    on, side = jnp.asarray(_PATTERN_ON, dtype), jnp.asarray(_PATTERN_SIDE, dtype)
-    num = -_sum([on[k] * dc[k] * (y0c[k] - side[k] * hc[k]) for k in range(3)])
-    den = _sum([on[k] * dc[k] * dc[k] for k in range(3)])
-    ok = den > eps**2 * size
-    stationary = jnp.where(ok, num, 0.0) / jnp.where(ok, den, 1.0)
-    ends = jnp.broadcast_to(jnp.asarray([0.0, 1.0], dtype), kinks.shape[:-1] + (2,))
-    t = jnp.clip(jnp.concatenate([ends, kinks, stationary], axis=-1), 0.0, 1.0)
-    best = jnp.argmin(_box_outside_sq(_along(y0c, dc, t), hc), axis=-1)
-    return jnp.take_along_axis(t, best[..., None], axis=-1)[..., 0]
+    size = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    tiny = eps**2 * size
+    zero = 0.0 * y0[0]
+    cands = [zero, zero + 1.0]
+    for i, s in _FACES:
+        ok = d[i] * d[i] > tiny
+        cands.append(jnp.where(ok, s * h[i] - y0[i], 0.0) / jnp.where(ok, d[i], 1.0))
+    for side in _PATTERNS:
+        num = -_sum([d[k] * (y0[k] - side[k] * h[k]) for k in range(3) if side[k]])
+        den = _sum([d[k] * d[k] for k in range(3) if side[k]])
+        ok = den > tiny
+        cands.append(jnp.where(ok, num, 0.0) / jnp.where(ok, den, 1.0))
+    best_t, best = None, None
+    for t in cands:
+        t = jnp.clip(t, 0.0, 1.0)
+        val = _box_outside_sq(_along(y0, d, t), h)
+        if best is None:
+            best_t, best = t, val
+        else:
+            take = val < best
+            best_t, best = jnp.where(take, t, best_t), jnp.where(take, val, best)
+    return best_t
+
+
+def _along(y0, d, t):
+    """The box-frame point ``y0 + t d`` (triples)."""
+    return tuple(y0[k] + d[k] * t for k in range(3))
 
 
 def segment_box_margin(p0: Array, p1: Array, T_world_box: Array, half_extents: Array) -> Array:
@@ -337,23 +360,23 @@ def segment_box_margin(p0: Array, p1: Array, T_world_box: Array, half_extents: A
     Gradient in ``T_world_box`` as for ``box_signed_distance``.
     """
     p0, p1, T, h = _floats(p0, p1, T_world_box, half_extents)
-    dtype = p0.dtype
+    return _segment_box_local(_to_box(p0, T), _to_box(p1, T), _xyz(h), p0.dtype)
+
+
+def _segment_box_local(y0, y1, hh, dtype):
+    """``segment_box_margin`` of the segment ``y0 -> y1`` given in the box's frame (triples of
+    any broadcasting shape) against the box of half-extents ``hh``."""
     eps, floor = _limits(dtype)
-    y0, y1, hh = _to_box(p0, T), _to_box(p1, T), _xyz(h)
     d = _sub(y1, y0)
     n0, nd, nh = _nograd(y0), _nograd(d), _nograd(hh)
 
     # Inside: the winning crossing's t again, now with its gradient (at a crossing the depth's
     # least point is a kink in t, where holding t fixed would give a wrong gradient).
-    best = _depth_t(n0, nd, nh, eps, floor)
-    # (A gather of the winner's coefficients: a one-hot sum per coefficient was a reduction that
-    # re-ran the whole candidate search in its loop, 2x slower.)
-    cy = [jnp.asarray(_CAND_Y[k], dtype)[best] for k in range(3)]
-    ch = [jnp.asarray(_CAND_H[k], dtype)[best] for k in range(3)]
+    cy, ch, end = _depth_t(n0, nd, nh, eps, floor)
     num = _sum([cy[k] * y0[k] + ch[k] * hh[k] for k in range(3)])
     den = -_dot(cy, d)
-    crossing = best >= 2  # then |den| > floor: the quotient's derivative is finite
-    t_in = jnp.where(crossing, num / jnp.where(crossing, den, 1.0), jnp.where(best == 1, 1.0, 0.0))
+    crossing = (cy[0] != 0) | (cy[1] != 0) | (cy[2] != 0)  # then |den| > floor: a finite derivative
+    t_in = jnp.where(crossing, num / jnp.where(crossing, den, 1.0), end)
     y = _along(y0, d, t_in)
     depth = _max([jnp.abs(y[k]) - hh[k] for k in range(3)])
 
@@ -369,3 +392,43 @@ def capsule_box_margin(a0: Array, a1: Array, ra, T_world_box: Array, half_extent
     the capsule ``([a0, a1], ra)`` and the box; negative where they overlap."""
     a0, a1, ra, T, h = _floats(a0, a1, ra, T_world_box, half_extents)
     return segment_box_margin(a0, a1, T, h) - ra
+
+
+# --------------------------------------------------------------------------- triples of arrays
+# The batched entry points (``scene.margins``' kernels): every point an ``(x, y, z)`` triple of
+# arrays that broadcast together, so that one call measures every pair of, say, N sight lines
+# (shape ``(N, 1)``) and K links (shape ``(K,)``) as ``(N, K)`` elementwise loops: no stack of
+# points, no inner ``vmap`` (``jaxvis._xla`` rule 1; with both, the workcell's margins ran ~10x
+# slower).
+
+
+def _dtype3(*triples):
+    return jnp.result_type(*(c for u in triples for c in u), 0.0)
+
+
+def segment_distance3(p0, p1, q0, q1) -> Array:
+    """``segment_segment_distance`` on triples (section notes)."""
+    return safe_sqrt(_segment_segment_sq(p0, p1, q0, q1, _dtype3(p0, q0)))
+
+
+def point_segment_distance3(p, a, b) -> Array:
+    """``point_segment_distance`` on triples (section notes)."""
+    return safe_sqrt(_point_segment_sq(p, a, b, _dtype3(p, a)))
+
+
+def box_frame3(x, R, t):
+    """World point ``x`` (a triple) in a box's frame: ``R^T (x - t)``, with ``R`` the box's
+    rotation as 9 entries row by row and ``t`` its centre (a triple)."""
+    w = _sub(x, t)
+    return tuple(R[j] * w[0] + R[3 + j] * w[1] + R[6 + j] * w[2] for j in range(3))
+
+
+def segment_box_margin3(p0, p1, R, t, h) -> Array:
+    """``segment_box_margin`` on triples: the box as ``box_frame3``'s ``R``, ``t`` and its
+    half-extents ``h`` (a triple)."""
+    return _segment_box_local(box_frame3(p0, R, t), box_frame3(p1, R, t), h, _dtype3(p0, t, h))
+
+
+def dot3(u, v) -> Array:
+    """``u . v`` of two triples."""
+    return _dot(u, v)

@@ -33,12 +33,12 @@ import jax
 import jax.numpy as jnp
 
 from jaxvis._types import Array
-from jaxvis._xla import materialize, safe_sqrt
+from jaxvis._xla import keeper, materialize, safe_sqrt
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot
 from jaxvis.scene import geometry
-from jaxvis.scene.body import arm_segments, camera_axis
-from jaxvis.scene.scene import Scene, segment_margin
+from jaxvis.scene.body import Segment, arm_segments, camera_axis
+from jaxvis.scene.scene import Scene, segment_margins3
 from jaxvis.vision import visibility
 from jaxvis.vision.camera import Camera, point_margin
 
@@ -130,15 +130,16 @@ class Margins(NamedTuple):
     occluded_vertex: Array
 
 
-def _v(t):
-    return jnp.stack(t)
+def _columns(points: list) -> tuple:
+
+    """Scalar triples as one triple of ``(K,)`` arrays: each distance kernel then appears once in
+    the program, over every segment at once (a per-pair Python loop made the planner's program
+    too large to compile), and elementwise (no ``(K, 3)`` stack, no inner ``vmap``)."""
+    return tuple(jnp.stack([p[i] for p in points]) for i in range(3))
 
 
-def _stacked(points: list) -> Array:
-    """Scalar triples as one ``(K, 3)`` array: each distance kernel then appears once in the
-    program, batched over its segments, not once per pair (a per-pair Python loop made the
-    planner's program too large to compile)."""
-    return jnp.stack([jnp.stack(p) for p in points])
+def _col(u):
+    return tuple(c[:, None] for c in u)
 
 
 def _radii(scene: Scene, bodies: list) -> Array:
@@ -162,6 +163,11 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
         return Margins(m, inf, inf, k, jnp.int32(-1))
     scene = view.scene
     segs, T_0_cam = arm_segments(robot, q, view.T_flange_cam)
+    # The pose and the segments are read by every sight line, link pair and obstacle: computed
+    # once, not once per element of the (N, K) and (K, B) loops below (rules 1 and 3).
+    keep = keeper(q[0])
+    segs = [Segment(tuple(map(keep, s.a)), tuple(map(keep, s.b)), s.body) for s in segs]
+    T_0_cam = se3.Rt(tuple(map(keep, T_0_cam.R)), tuple(map(keep, T_0_cam.p)))
     T_cam_0 = se3.rt_inverse(T_0_cam)
     X, Y, Z = view.image[1]
     N = X.shape[0]
@@ -171,20 +177,20 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
     else:
         image, vertex = functools.reduce(jnp.minimum, pixel), jnp.int32(-1)
 
-    # Sight lines (N, 3): the camera centre to each point, trimmed at both ends.
-    c = _v(T_0_cam.p)
-    P = jnp.stack([X, Y, Z], axis=-1)
-    d = P - c
-    u = d / jnp.maximum(safe_sqrt(jnp.sum(d * d, axis=-1)), 4 * SIGHT_TRIM_M)[:, None]
-    sa, sb = c + SIGHT_TRIM_M * u, P - SIGHT_TRIM_M * u
-    occ = jax.vmap(lambda a, b: segment_margin(scene, a, b))(sa, sb)
+    # Sight lines, triples of (N,): the camera centre to each point, trimmed at both ends.
+    c = T_0_cam.p
+    d = (X - c[0], Y - c[1], Z - c[2])
+    inv = 1.0 / jnp.maximum(safe_sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), 4 * SIGHT_TRIM_M)
+    u = tuple(SIGHT_TRIM_M * inv * di for di in d)
+    sa = tuple(c[i] + u[i] for i in range(3))
+    sb = (X - u[0], Y - u[1], Z - u[2])
+    occ = segment_margins3(scene, sa, sb)
     if scene.self_occlusion:
         blockers = [s for s in segs if s.body < robot.n]
-        ba, bb = _stacked([s.a for s in blockers]), _stacked([s.b for s in blockers])
+        ba, bb = _columns([s.a for s in blockers]), _columns([s.b for s in blockers])
         br = _radii(scene, [s.body for s in blockers])
-        by_link = jax.vmap(lambda a, b: jnp.min(jax.vmap(
-            lambda e0, e1, r: geometry.segment_capsule_margin(a, b, e0, e1, r))(ba, bb, br)))(sa, sb)
-        occ = jnp.minimum(occ, by_link)
+        by_link = geometry.segment_distance3(_col(sa), _col(sb), ba, bb) - br
+        occ = jnp.minimum(occ, jnp.min(by_link, axis=1))
     if indices:
         occlusion, occluded = _first_min(occ)
     else:
@@ -193,17 +199,20 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
     # The body's capsules (K + 1): the links, the mount, then the camera body.
     w, h, length = scene.camera_size_m[0], scene.camera_size_m[1], scene.camera_size_m[2]
     cam_a, cam_b = camera_axis(T_0_cam, length)
-    ca = _stacked([s.a for s in segs] + [cam_a])
-    cb = _stacked([s.b for s in segs] + [cam_b])
+    ca = _columns([s.a for s in segs] + [cam_a])
+    cb = _columns([s.b for s in segs] + [cam_b])
     radius = jnp.concatenate([_radii(scene, [s.body for s in segs]), (0.5 * safe_sqrt(w * w + h * h))[None]])
-    dist = jax.vmap(lambda a, b: segment_margin(scene, a, b))(ca, cb)
-    nrm = jnp.stack(view.table_normal)
-    height = jnp.minimum(ca @ nrm, cb @ nrm) + view.table_offset
+    dist = segment_margins3(scene, ca, cb)
+    nrm = view.table_normal
+    height = jnp.minimum(geometry.dot3(ca, nrm), geometry.dot3(cb, nrm)) + view.table_offset
     on_table = jnp.asarray([s.body > 1 for s in segs] + [True])  # the first link stands on the mount
     dist = jnp.where(on_table, jnp.minimum(dist, height), dist)
     if scene.target_is_obstacle:
-        dist = jnp.minimum(dist, jax.vmap(
-            lambda a, b: geometry.segment_box_margin(a, b, view.target_pose, view.target_half))(ca, cb))
+        P = view.target_pose
+        R = tuple(P[i, j] for i in range(3) for j in range(3))
+        t = (P[0, 3], P[1, 3], P[2, 3])
+        hb = (view.target_half[0], view.target_half[1], view.target_half[2])
+        dist = jnp.minimum(dist, geometry.segment_box_margin3(ca, cb, R, t, hb))
     clearance = jnp.min(dist - radius) - scene.clearance_m
     return Margins(image, occlusion, clearance, vertex, occluded)
 

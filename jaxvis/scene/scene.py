@@ -142,27 +142,36 @@ class Scene:
         return self.box_poses.shape[0] + self.sphere_centres.shape[0] + self.capsule_ends.shape[0]
 
 
-def _least(values: list, like) -> Array:
-    out = jnp.full(jnp.shape(like), FAR_M, jnp.result_type(like))
-    for v in values:
-        out = jnp.minimum(out, jnp.min(v) if jnp.ndim(v) else v)
+def box_triples(scene: Scene) -> tuple[tuple, tuple, tuple]:
+    """The boxes as ``geometry.segment_box_margin3``'s ``(R, t, h)``: 9 rotation entries row by
+    row, the centre and the half-extents, each a ``(B,)`` array."""
+    P, H = scene.box_poses, scene.box_half_extents
+    return (tuple(P[..., i, j] for i in range(3) for j in range(3)), tuple(P[..., i, 3] for i in range(3)),
+            tuple(H[..., i] for i in range(3)))
+
+
+def segment_margins3(scene: Scene, a, b) -> Array:
+    """Least signed margin (m) between the segments ``a -> b`` (triples of arrays of one shape,
+    any) and the obstacles, of that shape (the table not included: a sight line may pass over
+    it); ``FAR_M`` for none. The obstacles run along a last axis: one kernel per kind."""
+    a, b = (tuple(jnp.asarray(c)[..., None] for c in u) for u in (a, b))
+    out = jnp.full(jnp.shape(a[0])[:-1], FAR_M, jnp.result_type(a[0], b[0], 0.0))
+    if scene.box_poses.shape[0]:
+        out = jnp.minimum(out, jnp.min(geometry.segment_box_margin3(a, b, *box_triples(scene)), axis=-1))
+    if scene.sphere_centres.shape[0]:
+        c = tuple(scene.sphere_centres[:, i] for i in range(3))
+        out = jnp.minimum(out, jnp.min(geometry.point_segment_distance3(c, a, b) - scene.sphere_radii, axis=-1))
+    if scene.capsule_ends.shape[0]:
+        e0, e1 = (tuple(scene.capsule_ends[:, k, i] for i in range(3)) for k in (0, 1))
+        out = jnp.minimum(out, jnp.min(geometry.segment_distance3(a, b, e0, e1) - scene.capsule_radii, axis=-1))
     return out
 
 
 def segment_margin(scene: Scene, a: Array, b: Array) -> Array:
     """Least signed margin ``()`` m between the segment ``a -> b`` ``(3,)`` and the obstacles
     (the table not included: a sight line may pass over it); ``FAR_M`` for none."""
-    parts = []
-    if scene.box_poses.shape[0]:
-        parts.append(jax.vmap(lambda T, h: geometry.segment_box_margin(a, b, T, h))(scene.box_poses,
-                                                                                  scene.box_half_extents))
-    if scene.sphere_centres.shape[0]:
-        parts.append(jax.vmap(lambda c, r: geometry.segment_sphere_margin(a, b, c, r))(scene.sphere_centres,
-                                                                                     scene.sphere_radii))
-    if scene.capsule_ends.shape[0]:
-        parts.append(jax.vmap(lambda e, r: geometry.segment_capsule_margin(a, b, e[0], e[1], r))(scene.capsule_ends,
-                                                                                               scene.capsule_radii))
-    return _least(parts, a[0])
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return segment_margins3(scene, (a[0], a[1], a[2]), (b[0], b[1], b[2]))
 
 
 def capsule_margin(scene: Scene, a: Array, b: Array, radius) -> Array:
