@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from jaxvis._xla import ident, sincos
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot, axis_entries, joint_step
 
@@ -42,12 +43,19 @@ def _add(u, v, k=1.0):
     return tuple(u[i] + k * v[i] for i in range(3))
 
 
-def arm_segments(robot: Robot, q, T_flange_cam: se3.Rt) -> tuple[list, se3.Rt]:
+def _kept(T: se3.Rt, keep) -> se3.Rt:
+    return se3.Rt(tuple(map(keep, T.R)), tuple(map(keep, T.p)))
+
+
+def arm_segments(robot: Robot, q, T_flange_cam: se3.Rt, keep=ident) -> tuple[list, se3.Rt]:
     """The arm's segments at ``q`` ``(n,)`` rad and the camera pose ``T_0_cam`` (link-0 frame).
 
     The list runs base to camera: per joint its link's segments, then flange -> camera centre
     (the mount, body ``n``); the camera body itself (``camera_axis``) is not in it.
     ``T_flange_cam``: the hand-eye transform, the camera in the tool frame (after ``T_tool``).
+    ``keep`` (``jaxvis._xla.keeper``) materializes each joint's frame as the chain goes: a
+    caller that keeps the segments needs it, since each kept value is a loop of its own that
+    would otherwise recompute the chain up to it (rule 3).
     """
     theta = q + robot.offset
     like = theta[0]
@@ -55,7 +63,9 @@ def arm_segments(robot: Robot, q, T_flange_cam: se3.Rt) -> tuple[list, se3.Rt]:
     prev = (0.0 * like, 0.0 * like, 0.0 * like)
     segs = []
     for i in range(robot.n):
-        T_next, z, o = joint_step(robot, T, i, theta[i])
+        sc = tuple(map(keep, sincos(theta[i])))
+        T_next, z, o = joint_step(robot, T, i, theta[i], sc)
+        T_next = _kept(T_next, keep)
         z, o = axis_entries(z, like), axis_entries(o, like)
         end = T_next.p
         if robot.convention == "standard":  # Rz(theta) Tz(d) Tx(a): d along the axis, then a
@@ -66,9 +76,9 @@ def arm_segments(robot: Robot, q, T_flange_cam: se3.Rt) -> tuple[list, se3.Rt]:
         else:  # a chain: the fixed offset to the joint, on the previous link
             segs.append(Segment(prev, o, max(i, 1)))
         prev, T = end, T_next
-    T_0_flange = se3.rt_compose(T, se3.rt_from_matrix(robot.T_tool))
+    T_0_flange = _kept(se3.rt_compose(T, se3.rt_from_matrix(robot.T_tool)), keep)
     segs.append(Segment(prev, T_0_flange.p, robot.n))  # the last frame -> the flange (the tool)
-    T_0_cam = se3.rt_compose(T_0_flange, T_flange_cam)
+    T_0_cam = _kept(se3.rt_compose(T_0_flange, T_flange_cam), keep)
     segs.append(Segment(T_0_flange.p, T_0_cam.p, robot.n))
     return segs, T_0_cam
 

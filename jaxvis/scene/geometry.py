@@ -25,7 +25,6 @@ arrays along a last axis.
 from __future__ import annotations
 
 import functools
-import itertools
 
 import jax
 import jax.numpy as jnp
@@ -236,23 +235,8 @@ def box_signed_distance(x: Array, T_world_box: Array, half_extents: Array) -> Ar
     return safe_sqrt(_box_outside_sq(y, hh)) + jnp.minimum(_box_depth_lines(y, hh), 0.0)
 
 
-# The six face lines. For face f = (axis i, sign s) the signed plane distance of a box-frame
-# point y is s y_i - h_i, so along y0 + t d it is the line a_f + b_f t with a_f = s y0_i - h_i and
-# b_f = s d_i. Per pair (f, g), the crossing num = den t has num = a_g - a_f, den = b_f - b_g:
-# num = sum_k Y[k] y0_k + H[k] h_k and den = -sum_k Y[k] d_k, with (Y, H) the pair's entry of
-# _PAIRS (coefficients 0 or +-1, whose zero terms are left out of the program).
+# The six faces (axis i, sign s): the signed plane distance of a box-frame point y is s y_i - h_i.
 _FACES = [(i, s) for i in range(3) for s in (1.0, -1.0)]
-_PAIRS = []
-for (_if, _sf), (_ig, _sg) in itertools.combinations(_FACES, 2):
-    _y, _h = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-    _y[_ig] += _sg
-    _y[_if] -= _sf
-    _h[_ig] -= 1.0
-    _h[_if] += 1.0
-    _PAIRS.append((tuple(_y), tuple(_h)))
-# The 26 sign patterns of a point outside the box: per axis below (-1), within (0) or above (+1)
-# its slab; an axis with 0 does not contribute to the distance.
-_PATTERNS = [p for p in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(p)]
 
 # The candidate searches below are select chains over Python lists of candidates, each an
 # array of the inputs' shape: elementwise loops that vectorize. (A last axis of candidates
@@ -260,58 +244,60 @@ _PATTERNS = [p for p in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(p)]
 # slower: ``jaxvis._xla`` rule 10.)
 
 
-def _lin(coef, u):
-    """``sum_k coef[k] u[k]`` for static coefficients: only the non-zero terms, no unit products."""
-    out = None
-    for c, x in zip(coef, u):
-        if c:
-            term = x if c == 1 else -x if c == -1 else c * x
-            out = term if out is None else out + term
-    return 0.0 * u[0] if out is None else out
-
-
 def _depth_at(y0, d, h, t):
     return _max([jnp.abs(y0[k] + d[k] * t) - h[k] for k in range(3)])
 
 
 def _depth_t(y0, d, h, eps, floor):
-    """Where ``t -> max_i |y_i(t)| - h_i`` is least on ``[0, 1]`` (box frame, no gradient): as the
-    maximum of the six face lines it is convex and piecewise linear, so the least is at 0, 1 or
-    a crossing of two lines. Returns the winner as ``(Y, H, end)``: a crossing's coefficients
-    (``_PAIRS``; zeros for an end) and, for an end, its ``t`` (0 or 1)."""
-    zero = 0.0 * y0[0]
-    best, end = _depth_at(y0, d, h, zero), zero
-    val = _depth_at(y0, d, h, zero + 1.0)
+    """Where ``t -> max_i |y_i(t)| - h_i`` is least on ``[0, 1]`` (box frame).
+
+    Each ``f_i = |y_i(t)| - h_i`` is a V: a rising arm ``s_i y_i - h_i`` and a falling one
+    ``-s_i y_i - h_i`` (``s_i`` the sign of ``d_i``, + for 0), meeting at ``y_i = 0``. Their
+    maximum is convex and piecewise linear, so it is least at 0, at 1, or where its slope turns
+    from falling to rising: a V's vertex, or where one V's rising arm crosses another's falling
+    arm (with a flat V, where its own line meets one that falls to it): 11 candidates, searched
+    on stop-gradient values. Returns the winner's ``t`` with its gradient: a crossing's
+    ``num / den`` (which moves with the inputs), or the end 0 or 1."""
+    ny0, nd, nh = _nograd(y0), _nograd(d), _nograd(h)
+    zero = 0.0 * ny0[0]
+    best, t_best = _depth_at(ny0, nd, nh, zero), zero
+    val = _depth_at(ny0, nd, nh, zero + 1.0)
     take = val < best
-    best, end = jnp.where(take, val, best), jnp.where(take, 1.0, end)
-    cy, ch = [zero] * 3, [zero] * 3
-    size = jnp.abs(d[0]) + jnp.abs(d[1]) + jnp.abs(d[2])
+    best, t_best = jnp.where(take, val, best), jnp.where(take, 1.0, t_best)
+    num_w, den_w, crossing = 0.0 * y0[0], 1.0 + 0.0 * d[0], jnp.zeros(jnp.shape(zero), bool)
+    size = jnp.abs(nd[0]) + jnp.abs(nd[1]) + jnp.abs(nd[2])
     thresh = jnp.maximum(eps * size, floor)
-    for Y, H in _PAIRS:
-        num = _lin(Y, y0) + _lin(H, h)
-        den = -_lin(Y, d)
-        # Two lines of (nearly) equal slope have no crossing worth keeping: where it would be
-        # the least, the function is flat to within eps |d| there and a neighbouring candidate has it.
-        ok = jnp.abs(den) > thresh
+    sgn = [jnp.where(nd[k] >= 0, 1.0, -1.0) for k in range(3)]
+    cands = [(-y0[i], d[i]) for i in range(3)]  # the vertex of V i: y_i = 0
+    for i in range(3):  # V i's rising arm meets V j's falling arm
+        for j in range(3):
+            if i != j:
+                cands.append((h[i] - h[j] - sgn[i] * y0[i] - sgn[j] * y0[j], sgn[i] * d[i] + sgn[j] * d[j]))
+    for num, den in cands:
+        n, e = jax.lax.stop_gradient(num), jax.lax.stop_gradient(den)
+        # Arms of (nearly) equal slope have no crossing worth keeping: where it would be the
+        # least, the function is flat to within eps |d| there and a neighbouring candidate has it.
+        ok = jnp.abs(e) > thresh
         # Only crossings within [0, 1] count; the others become t = 0, which t = 0 wins ties with.
-        within = ok & (num * den >= 0.0) & (jnp.abs(num) <= jnp.abs(den))
-        t = jnp.where(within, num, 0.0) / jnp.where(ok, den, 1.0)
-        val = _depth_at(y0, d, h, t)
+        within = ok & (n * e >= 0.0) & (jnp.abs(n) <= jnp.abs(e))
+        t = jnp.where(within, n, 0.0) / jnp.where(ok, e, 1.0)
+        val = _depth_at(ny0, nd, nh, t)
         take = val < best
-        best = jnp.where(take, val, best)
-        cy = [jnp.where(take, Y[k], cy[k]) for k in range(3)]
-        ch = [jnp.where(take, H[k], ch[k]) for k in range(3)]
-        end = jnp.where(take, 0.0, end)
-    return cy, ch, end
+        best, t_best = jnp.where(take, val, best), jnp.where(take, t, t_best)
+        num_w, den_w = jnp.where(take, num, num_w), jnp.where(take, den, den_w)
+        crossing = jnp.where(take, within, crossing)
+    # A winning crossing has |den| > floor: its quotient's derivative is finite.
+    return jnp.where(crossing, num_w / jnp.where(crossing, den_w, 1.0), t_best)
 
 
 def _outside_t(y0, d, h, eps):
     """Where the squared distance ``g(t)`` of ``y0 + t d`` to the box is least on ``[0, 1]`` (box
-    frame, no gradient). ``g = sum_i max(|y_i(t)| - h_i, 0)^2`` is a quadratic between the kinks
-    where a coordinate crosses a face plane, fixed by which side of its slab each coordinate is
-    on; so its least point is an end, a kink, or the stationary point of one of the 26 sign
-    patterns' quadratics. ``g`` is evaluated at all 34 and the least taken: no derivative's sign
-    is tested (one of those, at a kink, flipped by rounding in float32 and moved the point).
+    frame, no gradient). ``g = sum_i max(|y_i(t)| - h_i, 0)^2`` is convex, and a quadratic between
+    the breakpoints (the ends and the six kinks where a coordinate crosses a face plane). So the
+    least point lies between the two breakpoints next to the best one, on one of the two
+    quadratics there: ``g`` at the 8 breakpoints, then at the clamped stationary point of each
+    neighbouring piece (its sign pattern read at the piece's midpoint), and the least taken. No
+    derivative's sign is tested (one of those, at a kink, flipped by rounding in float32).
     """
     size = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
     tiny = eps**2 * size
@@ -319,22 +305,32 @@ def _outside_t(y0, d, h, eps):
     cands = [zero, zero + 1.0]
     for i, s in _FACES:
         ok = d[i] * d[i] > tiny
-        cands.append(jnp.where(ok, s * h[i] - y0[i], 0.0) / jnp.where(ok, d[i], 1.0))
-    for side in _PATTERNS:
-        num = -_sum([d[k] * (y0[k] - side[k] * h[k]) for k in range(3) if side[k]])
-        den = _sum([d[k] * d[k] for k in range(3) if side[k]])
+        cands.append(jnp.clip(jnp.where(ok, s * h[i] - y0[i], 0.0) / jnp.where(ok, d[i], 1.0), 0.0, 1.0))
+
+    def g(t):
+        return _box_outside_sq(_along(y0, d, t), h)
+
+    best_t, best = cands[0], g(cands[0])
+    for t in cands[1:]:
+        val = g(t)
+        take = val < best
+        best_t, best = jnp.where(take, t, best_t), jnp.where(take, val, best)
+    nxt = _min([jnp.where(t > best_t, t, 1.0) for t in cands[2:]] + [zero + 1.0])
+    prv = _max([jnp.where(t < best_t, t, 0.0) for t in cands[2:]] + [zero])
+    out_t, out = best_t, best
+    for lo, hi in ((best_t, nxt), (prv, best_t)):
+        y = _along(y0, d, 0.5 * (lo + hi))
+        active = [jnp.abs(y[k]) > h[k] for k in range(3)]
+        side = [jnp.where(y[k] > 0, h[k], -h[k]) for k in range(3)]
+        num = -_sum([jnp.where(active[k], d[k] * (y0[k] - side[k]), 0.0) for k in range(3)])
+        den = _sum([jnp.where(active[k], d[k] * d[k], 0.0) for k in range(3)])
         ok = den > tiny
-        cands.append(jnp.where(ok, num, 0.0) / jnp.where(ok, den, 1.0))
-    best_t, best = None, None
-    for t in cands:
-        t = jnp.clip(t, 0.0, 1.0)
-        val = _box_outside_sq(_along(y0, d, t), h)
-        if best is None:
-            best_t, best = t, val
-        else:
-            take = val < best
-            best_t, best = jnp.where(take, t, best_t), jnp.where(take, val, best)
-    return best_t
+        t = jnp.clip(jnp.where(ok, num, lo * den) / jnp.where(ok, den, 1.0), lo, hi)
+        t = jnp.where(ok, t, lo)
+        val = g(t)
+        take = val < out
+        out_t, out = jnp.where(take, t, out_t), jnp.where(take, val, out)
+    return out_t
 
 
 def _along(y0, d, t):
@@ -370,13 +366,9 @@ def _segment_box_local(y0, y1, hh, dtype):
     d = _sub(y1, y0)
     n0, nd, nh = _nograd(y0), _nograd(d), _nograd(hh)
 
-    # Inside: the winning crossing's t again, now with its gradient (at a crossing the depth's
-    # least point is a kink in t, where holding t fixed would give a wrong gradient).
-    cy, ch, end = _depth_t(n0, nd, nh, eps, floor)
-    num = _sum([cy[k] * y0[k] + ch[k] * hh[k] for k in range(3)])
-    den = -_dot(cy, d)
-    crossing = (cy[0] != 0) | (cy[1] != 0) | (cy[2] != 0)  # then |den| > floor: a finite derivative
-    t_in = jnp.where(crossing, num / jnp.where(crossing, den, 1.0), end)
+    # Inside: the depth at its least point, whose t (a crossing) moves with the inputs: at a
+    # crossing the least point is a kink in t, where holding t fixed would give a wrong gradient.
+    t_in = _depth_t(y0, d, hh, eps, floor)
     y = _along(y0, d, t_in)
     depth = _max([jnp.abs(y[k]) - hh[k] for k in range(3)])
 

@@ -37,7 +37,7 @@ from jaxvis._xla import keeper, materialize, safe_sqrt
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot
 from jaxvis.scene import geometry
-from jaxvis.scene.body import Segment, arm_segments, camera_axis
+from jaxvis.scene.body import arm_segments, camera_axis
 from jaxvis.scene.scene import Scene, segment_margins3
 from jaxvis.vision import visibility
 from jaxvis.vision.camera import Camera, point_margin
@@ -151,32 +151,30 @@ def _first_min(x: Array) -> tuple[Array, Array]:
     return jnp.min(x), jnp.argmin(x).astype(jnp.int32)
 
 
-def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, indices: bool = False) -> Margins:
-    """The image, occlusion and clearance margins at ``q`` ``(n,)`` (one FK pass)."""
-    q = jnp.asarray(q)
-    if view.scene is None:
-        if indices:
-            m, k = visibility.worst_point(robot, cam, view.image, q, border_px)
-        else:
-            m, k = visibility.min_margin_at(robot, cam, view.image, q, border_px), jnp.int32(-1)
-        inf = jnp.full((), jnp.inf, m.dtype)
-        return Margins(m, inf, inf, k, jnp.int32(-1))
-    scene = view.scene
-    segs, T_0_cam = arm_segments(robot, q, view.T_flange_cam)
-    # The pose and the segments are read by every sight line, link pair and obstacle: computed
-    # once, not once per element of the (N, K) and (K, B) loops below (rules 1 and 3).
-    keep = keeper(q[0])
-    segs = [Segment(tuple(map(keep, s.a)), tuple(map(keep, s.b)), s.body) for s in segs]
-    T_0_cam = se3.Rt(tuple(map(keep, T_0_cam.R)), tuple(map(keep, T_0_cam.p)))
-    T_cam_0 = se3.rt_inverse(T_0_cam)
-    X, Y, Z = view.image[1]
-    N = X.shape[0]
-    pixel = [point_margin(cam, *se3.rt_apply(T_cam_0, X[k], Y[k], Z[k]), border_px) for k in range(N)]
-    if indices:
-        image, vertex = visibility.first_least(pixel)
-    else:
-        image, vertex = functools.reduce(jnp.minimum, pixel), jnp.int32(-1)
+class BodyMargins(NamedTuple):
+    """The workcell's margins at one configuration, per element: ``occlusion_m`` ``(N,)`` each
+    target point's sight line, ``clearance_m`` ``(C,)`` each body capsule's (the clearance
+    already taken off), the capsules' axes ``a``, ``b`` ``(C, 3)`` (link-0 frame, m) and
+    ``radius_m`` ``(C,)``: the arm's segments in ``scene.body.arm_segments``' order, then the
+    camera body. What ``margins_at`` reduces, and what a figure colours."""
 
+    occlusion_m: Array
+    clearance_m: Array
+    a: Array
+    b: Array
+    radius_m: Array
+
+
+def _fk(robot: Robot, view: View, q: Array):
+    # The frames along the chain are read by every sight line, link pair and obstacle: each
+    # computed once, not once per element of the (N, K) and (K, B) loops below (rules 1 and 3).
+    return arm_segments(robot, q, view.T_flange_cam, keeper(q[0]))
+
+
+def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
+    """``(occlusion (N,), clearance (C,), capsule ends (triples of (C,)), radii (C,))``."""
+    scene = view.scene
+    X, Y, Z = view.image[1]
     # Sight lines, triples of (N,): the camera centre to each point, trimmed at both ends.
     c = T_0_cam.p
     d = (X - c[0], Y - c[1], Z - c[2])
@@ -191,10 +189,6 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
         br = _radii(scene, [s.body for s in blockers])
         by_link = geometry.segment_distance3(_col(sa), _col(sb), ba, bb) - br
         occ = jnp.minimum(occ, jnp.min(by_link, axis=1))
-    if indices:
-        occlusion, occluded = _first_min(occ)
-    else:
-        occlusion, occluded = jnp.min(occ), jnp.int32(-1)
 
     # The body's capsules (K + 1): the links, the mount, then the camera body.
     w, h, length = scene.camera_size_m[0], scene.camera_size_m[1], scene.camera_size_m[2]
@@ -213,8 +207,42 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
         t = (P[0, 3], P[1, 3], P[2, 3])
         hb = (view.target_half[0], view.target_half[1], view.target_half[2])
         dist = jnp.minimum(dist, geometry.segment_box_margin3(ca, cb, R, t, hb))
-    clearance = jnp.min(dist - radius) - scene.clearance_m
-    return Margins(image, occlusion, clearance, vertex, occluded)
+    return occ, dist - radius - scene.clearance_m, ca, cb, radius
+
+
+def body_margins(robot: Robot, view: View, q: Array) -> BodyMargins:
+    """``BodyMargins`` at ``q`` ``(n,)``; ``view`` with a scene (``prepare``'s)."""
+    if view.scene is None:
+        raise ValueError("body_margins: the view has no scene (scene.margins.prepare with scene=)")
+    segs, T_0_cam = _fk(robot, view, jnp.asarray(q))
+    occ, clr, ca, cb, radius = _workcell(robot, view, segs, T_0_cam)
+    return BodyMargins(occ, clr, jnp.stack(ca, axis=-1), jnp.stack(cb, axis=-1), radius)
+
+
+def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, indices: bool = False) -> Margins:
+    """The image, occlusion and clearance margins at ``q`` ``(n,)`` (one FK pass)."""
+    q = jnp.asarray(q)
+    if view.scene is None:
+        if indices:
+            m, k = visibility.worst_point(robot, cam, view.image, q, border_px)
+        else:
+            m, k = visibility.min_margin_at(robot, cam, view.image, q, border_px), jnp.int32(-1)
+        inf = jnp.full((), jnp.inf, m.dtype)
+        return Margins(m, inf, inf, k, jnp.int32(-1))
+    segs, T_0_cam = _fk(robot, view, q)
+    T_cam_0 = se3.rt_inverse(T_0_cam)
+    X, Y, Z = view.image[1]
+    pixel = [point_margin(cam, *se3.rt_apply(T_cam_0, X[k], Y[k], Z[k]), border_px) for k in range(X.shape[0])]
+    if indices:
+        image, vertex = visibility.first_least(pixel)
+    else:
+        image, vertex = functools.reduce(jnp.minimum, pixel), jnp.int32(-1)
+    occ, clr, _, _, _ = _workcell(robot, view, segs, T_0_cam)
+    if indices:
+        occlusion, occluded = _first_min(occ)
+    else:
+        occlusion, occluded = jnp.min(occ), jnp.int32(-1)
+    return Margins(image, occlusion, jnp.min(clr), vertex, occluded)
 
 
 def binding(m: Margins) -> Array:
