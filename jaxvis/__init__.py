@@ -16,6 +16,7 @@ from jaxvis.analysis.refine import RefineConfig, Refined, refine_plan
 from jaxvis.analysis.sensitivity import Sigmas
 from jaxvis.batch import devices
 from jaxvis.batch.certify import PlanCertificates, certify_batch
+from jaxvis.batch.check import check_batch
 from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.refine import refine_batch
 from jaxvis.kinematics import robots, se3
@@ -99,6 +100,7 @@ __all__ = [
     "branch_labels",
     "cameras",
     "certify_batch",
+    "check_batch",
     "certify_plan",
     "certify_segment",
     "devices",

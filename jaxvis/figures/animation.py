@@ -43,6 +43,13 @@ def check_path(path, what: str = "path") -> Path:
     return image.writable(path, what)
 
 
+def _hits(tr: Trajectory, f: int) -> np.ndarray:
+    """Frame ``f``'s colliding body capsules as a polyline (empty without a scene)."""
+    if tr.body is None:
+        return np.full((1, 3), np.nan)
+    return world.collision_lines(tr.body[f], tr.colliding[f])
+
+
 def _polyline(uv: np.ndarray, edges) -> np.ndarray:
     """The target's edges in the image as one NaN-separated polyline ``(3 E, 2)``."""
     if not edges:
@@ -77,7 +84,7 @@ class _Movie:
         self.arm = world.draw_arm(ax3, tr.arm[0], tr.joint_index)
         self.frustum = world.draw_frustum(ax3, tr.arm[0, -1], tr.frustum[0], world.ARM)
         (self.path3,) = ax3.plot(*tr.flange_path[:1].T, lw=1.0, ls="--", color=world.ARM)
-        (self.hits,) = ax3.plot(*world.collision_lines(tr.arm[0], tr.colliding[0]).T, lw=world.LINK_WIDTH,
+        (self.hits,) = ax3.plot(*_hits(tr, 0).T, lw=world.LINK_WIDTH,
                                 color=world.HIDDEN, solid_capstyle="round")
         image.draw_frame(axi, cam, tr.border_px)
         if K > 2:
@@ -101,7 +108,7 @@ class _Movie:
         world.move_arm(self.arm, tr.arm[f], tr.joint_index)
         world.move_frustum(self.frustum, tr.arm[f, -1], tr.frustum[f])
         self.path3.set_data_3d(*tr.flange_path[: f + 1].T)
-        self.hits.set_data_3d(*world.collision_lines(tr.arm[f], tr.colliding[f]).T)
+        self.hits.set_data_3d(*_hits(tr, f).T)
         m = tr.margin[f]
         bad = m < 0
         hidden = tr.occluded[f]

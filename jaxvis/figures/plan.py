@@ -52,12 +52,12 @@ def draw_world(ax, tr: Trajectory) -> None:
                        width=world.LINK_WIDTH if w == K - 1 else world.LINK_WIDTH * 0.7)
         world.draw_frustum(ax, tr.arm_waypoints[w, -1], tr.frustum_waypoints[w], color)
         if tr.clearance_waypoints_m is not None and (tr.clearance_waypoints_m[w] < 0).any():
-            ax.plot(*world.collision_lines(tr.arm_waypoints[w], tr.clearance_waypoints_m[w] < 0).T,
+            ax.plot(*world.collision_lines(tr.body_waypoints[w], tr.clearance_waypoints_m[w] < 0).T,
                     lw=world.LINK_WIDTH, color=world.HIDDEN, solid_capstyle="round", zorder=5)
     if tr.colliding.any():  # the pose of least clearance, its colliding links marked
         f = int(np.argmin(tr.clearance_m.min(axis=1)))
         world.draw_arm(ax, tr.arm[f], tr.joint_index, color="0.5", alpha=0.6, width=world.LINK_WIDTH * 0.5)
-        ax.plot(*world.collision_lines(tr.arm[f], tr.colliding[f]).T, lw=world.LINK_WIDTH, color=world.HIDDEN,
+        ax.plot(*world.collision_lines(tr.body[f], tr.colliding[f]).T, lw=world.LINK_WIDTH, color=world.HIDDEN,
                 solid_capstyle="round", label=f"a link hits the workcell ({tr.t_s[f]:.2f} s)", zorder=5)
     ax.plot(*tr.flange_path.T, lw=1.2, color=world.ARM, ls="--", label="flange path", zorder=2)
     f, k = tr.least_margin()

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxvis.analysis.execution import execute, has_path, plan_scheme
@@ -20,7 +19,8 @@ from jaxvis.batch.pool import built_once, take
 from jaxvis.planning.planner import Plan
 from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.status import Method, Status
-from jaxvis.scene.scene import Scene, capsule_margin, segment_margin
+from jaxvis.scene import margins as cell
+from jaxvis.scene.scene import Scene
 from jaxvis.vision.camera import Camera, undistort_points
 from jaxvis.vision.target import BOX_EDGES
 
@@ -28,12 +28,6 @@ from jaxvis.vision.target import BOX_EDGES
 STILL_FRAMES = 240
 #: Points along each edge of the frustum's far rectangle (a distorted lens bends its edges).
 RIM_POINTS = 9
-#: Radius (m) of the drawn links when checked against a scene: a conservative forearm of an
-#: industrial arm of the A465's size (its links are 9 cm across, or less).
-LINK_RADIUS_M = 0.045
-#: A sight line stops this short of the camera and of the vertex (m), so the surfaces they
-#: sit on do not count as blocking them.
-SIGHT_TRIM_M = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,10 +40,12 @@ class Trajectory:
     offset corners between them (``d`` along the previous z of a standard table, ``a`` along
     the previous x of a modified one), then the flange and the camera centre; ``joint_index``
     ``(n + 1,)`` where frames 0..n sit in it. ``arm_waypoints`` ``(K, P, 3)`` the same at the
-    waypoints. With a ``scene``: ``occlusion_m`` ``(F, N)`` each vertex's sight line's margin to
-    the obstacles (the camera centre to the vertex, 1 mm short of both), ``clearance_m``
-    ``(F, P - 1)`` and ``clearance_waypoints_m`` ``(K, P - 1)`` each drawn link's, as a capsule
-    of ``link_radius_m``, to the obstacles and the table. ``frustum`` ``(F, 4 * RIM_POINTS, 3)``: the image border's rays cut at the
+    waypoints. With a ``scene``, the planner's own check (``scene.margins.body_margins``) at
+    every frame: ``occlusion_m`` ``(F, N)`` each vertex's sight line's margin to the obstacles
+    and the arm; ``body`` ``(F, C, 2, 3)`` the body's capsule axes in the world frame (the
+    arm's segments, the mount, the camera body) with ``body_radius_m`` ``(C,)``, and
+    ``clearance_m`` ``(F, C)`` each one's clearance margin; ``body_waypoints``,
+    ``clearance_waypoints_m`` the same at the waypoints. ``frustum`` ``(F, 4 * RIM_POINTS, 3)``: the image border's rays cut at the
     target's mean depth; ``frustum_waypoints`` likewise. The rest as ``execution.Execution``,
     cut to the used frames and waypoints.
     """
@@ -84,19 +80,21 @@ class Trajectory:
     occlusion_m: np.ndarray | None = None
     clearance_m: np.ndarray | None = None
     clearance_waypoints_m: np.ndarray | None = None
-    link_radius_m: float = 0.0
+    body: np.ndarray | None = None
+    body_waypoints: np.ndarray | None = None
+    body_radius_m: np.ndarray | None = None
 
     @property
     def occluded(self) -> np.ndarray:
-        """``(F, N)``: the vertex's sight line enters an obstacle (all False without a scene)."""
+        """``(F, N)``: the vertex's sight line is blocked by an obstacle or the arm (all False
+        without a scene)."""
         return np.zeros(self.margin.shape, bool) if self.occlusion_m is None else self.occlusion_m < 0
 
     @property
     def colliding(self) -> np.ndarray:
-        """``(F, P - 1)``: the drawn link (``arm[f, i] -> arm[f, i + 1]``) touches an obstacle or
-        the table (all False without a scene)."""
-        shape = (self.arm.shape[0], self.arm.shape[1] - 1)
-        return np.zeros(shape, bool) if self.clearance_m is None else self.clearance_m < 0
+        """``(F, C)``: the body capsule ``body[f, c]`` comes closer than the scene's clearance to an
+        obstacle or the table (``(F, 0)`` without a scene)."""
+        return np.zeros((self.arm.shape[0], 0), bool) if self.clearance_m is None else self.clearance_m < 0
 
     @property
     def frames(self) -> int:
@@ -172,17 +170,16 @@ def _frustum(rays, T_base_cam, depth) -> np.ndarray:
     return np.einsum("...ij,...rj->...ri", T_base_cam[..., :3, :3], p) + T_base_cam[..., None, :3, 3]
 
 
-def _workcell(scene, arm, arm_wp, points, radius):
-    """Sight-line margins ``(F, N)`` and link clearances ``(F, P - 1)``, ``(K, P - 1)`` (m)."""
-    def sight(cam, p):
-        u = (p - cam) / jnp.maximum(jnp.linalg.norm(p - cam), SIGHT_TRIM_M)
-        return segment_margin(scene, cam + SIGHT_TRIM_M * u, p - SIGHT_TRIM_M * u)
+def _workcell(robot, scenario, q, q_wp):
+    """``scene.margins.body_margins`` at the frames ``q`` ``(F, n)`` and the waypoints ``q_wp``."""
+    view = cell.scenario_view(robot, scenario)
+    fn = jax.vmap(lambda q: cell.body_margins(robot, view, q))
+    return fn(q), fn(q_wp)
 
-    def links(pts):
-        return jax.vmap(lambda a, b: capsule_margin(scene, a, b, radius))(pts[:-1], pts[1:])
 
-    occ = jax.vmap(lambda pts: jax.vmap(lambda p: sight(pts[-1], p))(points))(arm)
-    return occ, jax.vmap(links)(arm), jax.vmap(links)(arm_wp)
+def _to_world(robot, x):
+    T = np.asarray(robot.T_base, float)
+    return x @ T[:3, :3].T + T[:3, 3]
 
 
 def _as(tree, dtype):
@@ -192,15 +189,16 @@ def _as(tree, dtype):
 
 def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConfig | None = None, *,
                index: int | None = None, frames: int = STILL_FRAMES, speed: float = float("inf"),
-               fps: float | None = None, scene: Scene | None = None,
-               link_radius_m: float = LINK_RADIUS_M) -> Trajectory:
+               fps: float | None = None, scene: Scene | None = None) -> Trajectory:
     """Evaluate ``plan`` (from ``plan`` or ``plan_batch``; with ``index``, row ``index`` of a
     batch of plans and scenarios) at up to ``frames`` frames: ``speed = inf`` spreads them
     evenly over the motion (a still figure), a finite ``speed`` samples every ``speed / fps``
     s (``fps``: default ``cfg.fps``), coarser where more than ``frames`` would be needed.
 
     A plan without a path (``NO_IK``, ``NOT_VISIBLE_AT_ENDS``, ...) gives the start pose alone
-    (``has_path`` False): what the camera sees there is often the reason.
+    (``has_path`` False): what the camera sees there is often the reason. ``scene``: the workcell
+    to check the motion in (default the scenario's own, if it has one): a plan made without it
+    shows what it would meet.
     """
     cfg = PlanConfig() if cfg is None else cfg
     if not isinstance(plan, Plan):
@@ -238,18 +236,18 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
         return np.maximum(np.einsum("...i,...i->...", centre - T[..., :3, 3], T[..., :3, 2]), 0.05)
 
     work = {}
+    scene = getattr(scenario, "scene", None) if scene is None else scene
     if scene is not None:
         if not isinstance(scene, Scene):
             raise TypeError(f"scene: need a jaxvis Scene (jv.Scene.create), got {type(scene).__name__}")
-        if not (np.isfinite(link_radius_m) and link_radius_m >= 0):
-            raise ValueError(f"link_radius_m: need a radius >= 0 m, got {link_radius_m}")
         scene = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype), scene)
         check = built_once(("figures", "workcell"), lambda: Program("figures.workcell", _workcell))
-        occ, clear, clear_wp = (np.asarray(x, float) for x in check(
-            scene, np.asarray(arm, dtype), np.asarray(arm_wp, dtype), np.asarray(ex.points_base, dtype),
-            np.asarray(link_radius_m, dtype)))
-        work = dict(scene=scene, occlusion_m=occ, clearance_m=clear, clearance_waypoints_m=clear_wp,
-                    link_radius_m=float(link_radius_m))
+        at, at_wp = _as(check(robot, dataclasses.replace(scenario, scene=scene), np.asarray(ex.q[:F], dtype),
+                              np.asarray(plan.waypoints, dtype)[:K]), np.float64)
+        work = dict(scene=scene, occlusion_m=at.occlusion_m, clearance_m=at.clearance_m,
+                    clearance_waypoints_m=at_wp.clearance_m, body_radius_m=at.radius_m[0],
+                    body=_to_world(robot, np.stack([at.a, at.b], axis=-2)),
+                    body_waypoints=_to_world(robot, np.stack([at_wp.a, at_wp.b], axis=-2)))
     method = Method(int(plan.method))
     return Trajectory(
         status=Status(int(plan.status)).name, has_path=path, method=None if method == Method.NONE else method.name.lower(),

@@ -131,10 +131,10 @@ def draw_scene(ax, scene, lo: np.ndarray, hi: np.ndarray) -> None:
         ax.plot_surface(xx, yy, np.full_like(xx, z), color="tan", alpha=0.25, linewidth=0, shade=False)
 
 
-def collision_lines(points: np.ndarray, colliding: np.ndarray) -> np.ndarray:
-    """The colliding links of one pose (``points`` ``(P, 3)``, ``colliding`` ``(P - 1,)``) as one
-    NaN-separated polyline (empty where none collides)."""
+def collision_lines(body: np.ndarray, colliding: np.ndarray) -> np.ndarray:
+    """The colliding body capsules of one pose (axes ``body`` ``(C, 2, 3)``, ``colliding``
+    ``(C,)``; ``Trajectory.body``) as one NaN-separated polyline (empty where none collides)."""
     parts = []
     for i in np.nonzero(colliding)[0]:
-        parts += [points[[i, i + 1]], np.full((1, 3), np.nan)]
+        parts += [body[i], np.full((1, 3), np.nan)]
     return np.vstack(parts) if parts else np.full((1, 3), np.nan)

@@ -139,6 +139,30 @@ def _post_stats(status, margin, post: dict) -> dict:
     return out
 
 
+_SCENE_COLUMNS = ("min_occlusion_m", "min_clearance_m", "failure_cause")
+#: The failure causes in the summary's order (``rows.SCENE_COLUMNS``' ``failure_cause``).
+CAUSES = ("image", "occlusion", "collision", "limits")
+
+
+def _scene_stats(status, scene: dict) -> dict:
+    """With a scene: the failures split by cause, and the scene margins of the plans."""
+    if "failure_cause" not in scene:
+        return {}
+    cause = scene["failure_cause"]
+    ok = np.isin(status, SUCCESS)
+
+    def q(x):
+        x = x[ok & np.isfinite(x)]
+        return {"min": float(x.min()) if x.size else float("nan"),
+                "p5": float(np.percentile(x, 5)) if x.size else float("nan"),
+                "median": float(np.median(x)) if x.size else float("nan")}
+
+    return {"failure_causes": {c: int(np.sum(cause == c)) for c in CAUSES},
+            "failures": int((~ok).sum()),
+            "occlusion_m": q(scene["min_occlusion_m"].astype(float)),
+            "clearance_m": q(scene["min_clearance_m"].astype(float))}
+
+
 def summarize(out) -> dict:
     """Status counts and rates, waypoint-count histogram, margin statistics (successful
     plans); for a sweep, one such block per value. Raises ``StudyError`` if incomplete."""
@@ -147,16 +171,18 @@ def summarize(out) -> dict:
         raise StudyError(f"{out}: {len(completed(out))} of {m['units']} result files complete; run with --resume to finish")
     extra = [c for c in _POST_COLUMNS if c in m["columns"]]
     meth = [c for c in _METHOD_COLUMNS if c in m["columns"]]
-    cols = ["status", "n_waypoints", "min_margin_px"] + extra + meth + (["sweep_index"] if m["sweep"] else [])
+    scn = [c for c in _SCENE_COLUMNS if c in m["columns"]]
+    cols = ["status", "n_waypoints", "min_margin_px"] + extra + meth + scn + (["sweep_index"] if m["sweep"] else [])
     t = read(out, cols)
     status = np.asarray(t["status"].to_numpy(zero_copy_only=False)).astype(str)
     n_wp = t["n_waypoints"].to_numpy()
     margin = t["min_margin_px"].to_numpy()
     post = {c: np.asarray(t[c].to_numpy(zero_copy_only=False)) for c in extra}
     mc = {c: np.asarray(t[c].to_numpy(zero_copy_only=False)) for c in meth}
+    sc = {c: np.asarray(t[c].to_numpy(zero_copy_only=False)) for c in scn}
     if not m["sweep"]:
         return {"kind": "study", "n": m["n"], "seed": m["seed"], **_stats(status, n_wp, margin, mc),
-                **_post_stats(status, margin, post)}
+                **_post_stats(status, margin, post), **_scene_stats(status, sc)}
     idx = t["sweep_index"].to_numpy()
     per = [dict(value=v, **_stats(status[idx == j], n_wp[idx == j], margin[idx == j],
                                   {c: a[idx == j] for c, a in mc.items()}))
@@ -184,6 +210,15 @@ def summary_markdown(s: dict) -> str:
                       f"{r['edges_median']:.0f} passing edges), {r['plans']:,} plans; waypoints median "
                       f"{r['waypoints_before_median']:.0f} before shortcutting, {r['waypoints_after_median']:.0f} after "
                       f"(max {r['waypoints_after_max']}); joint travel median {r['joint_travel_median']:.2f} rad"]
+        if "failure_causes" in s:
+            fc = s["failure_causes"]
+            lines += ["", f"failures by cause ({s['failures']:,} tasks without a plan; the rest are NO_IK or INVALID)",
+                      "", "| cause | tasks | rate |", "| --- | ---: | ---: |"]
+            lines += [f"| {k} | {v:,} | {pct(v / s['n'])} |" for k, v in fc.items()]
+            o, c = s["occlusion_m"], s["clearance_m"]
+            lines += ["", f"scene margins of the plans (m): occlusion min {o['min']:.3f}, 5th percentile {o['p5']:.3f}, "
+                      f"median {o['median']:.3f}; clearance min {c['min']:.3f}, 5th percentile {c['p5']:.3f}, "
+                      f"median {c['median']:.3f}"]
         lines += ["", "| waypoints | plans |", "| ---: | ---: |"]
         lines += [f"| {k} | {v:,} |" for k, v in s["waypoint_histogram"].items()]
         mm = s["margin_px"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxvis.analysis.workcell import FailureCause
 from jaxvis.planning.status import Method, Status
 
 #: One row per scenario, then the generator's drawn parameters (``scenarios.Sample.params``)
@@ -47,6 +48,15 @@ REFINE_COLUMNS = {
                          "(NaN where nothing was refined)",
     "refine_dropped": "waypoints removed by the refinement",
 }
+#: Columns of a study with a ``[scene]`` (``analysis.workcell``; the margins NaN where
+#: ``min_margin_px`` is).
+SCENE_COLUMNS = {
+    "min_occlusion_m": "least occlusion margin along the plan, m (a sight line's clearance from the obstacles and the arm)",
+    "min_clearance_m": "least clearance margin along the plan, m (the arm and camera from the obstacles and the table, "
+                       "less the configured clearance)",
+    "failure_cause": "why a task has no plan: image, occlusion, collision (at the ends, or what the best direct move "
+                     "breaks first), limits (the best direct move leaves the joint limits); null: planned, NO_IK, INVALID",
+}
 #: Columns added by ``certify=True`` (for the final plan: refined where ``refine=`` was given).
 CERTIFY_COLUMNS = {
     "certified": "no vertex can leave the image between samples on any segment (jaxvis.analysis.certify)",
@@ -76,10 +86,10 @@ def _status_names(status):
     return np.array([s.name for s in Status], dtype=object)[np.asarray(status)].tolist()
 
 
-def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None):
+def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None, checks=None):
     """A chunk's plans and scenario parameters as a pyarrow table (``COLUMNS`` + parameters,
-    ``REFINE_COLUMNS`` / ``CERTIFY_COLUMNS`` when given; ``swept``: a sweep's ``(index, param,
-    value)``)."""
+    ``REFINE_COLUMNS`` / ``CERTIFY_COLUMNS`` / ``SCENE_COLUMNS`` (``checks``, a
+    ``batch.check_batch`` result) when given; ``swept``: a sweep's ``(index, param, value)``)."""
     import pyarrow as pa
 
     status = np.asarray(plans.status)
@@ -114,6 +124,11 @@ def table(ids, plans, sample, cfg, refined=None, certs=None, swept=None):
     for k, v in sample.params.items():
         v = np.asarray(v)
         cols[k] = pa.array(v.astype(np.int16) if v.dtype.kind in "iu" else v.astype(np.float32))
+    if checks is not None:
+        cols["min_occlusion_m"] = pa.array(np.asarray(checks.min_occlusion_m, np.float32))
+        cols["min_clearance_m"] = pa.array(np.asarray(checks.min_clearance_m, np.float32))
+        causes = np.array([None] + [c.name.lower() for c in FailureCause if c], dtype=object)
+        cols["failure_cause"] = pa.array(causes[np.asarray(checks.cause)].tolist(), pa.string())
     if refined is not None:
         rp = refined.plan
         none = _no_path(rp.status, rp.paper_status)

@@ -41,6 +41,7 @@ import numpy as np
 
 from jaxvis.analysis.refine import RefineConfig
 from jaxvis.batch.certify import certify_batch
+from jaxvis.batch.check import check_batch
 from jaxvis.batch.plan import plan_batch
 from jaxvis.batch.refine import refine_batch
 from jaxvis.planning.problem import validate
@@ -48,7 +49,7 @@ from jaxvis.studies import clutter, scenarios
 from jaxvis.studies import config as studyconfig
 from jaxvis.studies.config import ConfigError
 from jaxvis.studies.results import MANIFEST, RESULTS, StudyError, completed, read_manifest, summarize
-from jaxvis.studies.rows import CERTIFY_COLUMNS, COLUMNS, REFINE_COLUMNS, table
+from jaxvis.studies.rows import CERTIFY_COLUMNS, COLUMNS, REFINE_COLUMNS, SCENE_COLUMNS, table
 
 FORMAT = "jaxvis-study/1"
 #: ``plan_batch`` block used by studies: fixed, so results do not depend on ``chunk``.
@@ -258,7 +259,7 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
     manifest = {
         **ident, "config_hash": digest, "chunk": chunk, "chunks": n_chunks, "units": units,
         "columns": {**COLUMNS, **(REFINE_COLUMNS if refine is not None else {}),
-                    **(CERTIFY_COLUMNS if certify else {})}, "versions": _versions(),
+                    **(CERTIFY_COLUMNS if certify else {}), **(SCENE_COLUMNS if models.scene is not None else {})}, "versions": _versions(),
         "devices": {"platform": jax.devices()[0].platform,
                     "local_devices": jax.local_device_count() if devices is None else len(list(devices)),
                     "processes": P},
@@ -307,8 +308,11 @@ def run(out, n: int, seed: int = 0, chunk: int | None = None, config=None, resum
                 if certify:
                     certs = certify_batch(models.robot, cam_j, smp.scenario, plans if refined is None else refined.plan,
                                           cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
+                checks = None
+                if models.scene is not None:  # the scene's margins and the failures' causes
+                    checks = check_batch(models.robot, cam_j, smp.scenario, plans, cfg_j, chunk=COMPUTE_BLOCK, devices=devices)
                 swept = None if sweep is None else (j, sweep.param, sweep.values[j])
-                rows = table(np.arange(lo, hi), plans, smp, cfg_j, refined, certs, swept)
+                rows = table(np.arange(lo, hi), plans, smp, cfg_j, refined, certs, swept, checks)
                 _write_parquet(out / RESULTS / unit_name(k, j), rows)
                 refresh()
                 bar.set_postfix_str("")

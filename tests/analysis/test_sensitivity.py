@@ -11,7 +11,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import DIRECT_CASE, np_expm, np_fk, np_project_distorted, np_twist_matrix, overhead_task
+from helpers import (
+    DIRECT_CASE,
+    np_expm,
+    np_fk,
+    np_project_distorted,
+    np_twist_matrix,
+    np_workcell_margins,
+    overhead_task,
+)
 
 import jaxvis as jv
 from jaxvis import Plan, Status
@@ -176,3 +184,37 @@ def test_lens_distortion_group_against_the_numpy_model_and_finite_differences(ca
     i = r.groups.index("lens distortion")
     assert r.first_order_px[i] > 0 and np.delete(r.first_order_px, i).max() == 0.0
     assert "| lens distortion | k 0.05, p 0 |" in mc.report_markdown(r)
+
+
+@pytest.mark.slow
+def test_an_obstacle_error_moves_a_box_into_a_sight_line(case):
+    """With a scene, the executed margin is the binding one, and the ``obstacles`` twist moves
+    every obstacle: a box 8 cm beside vertex 0's sight line at the path's middle clears it; the
+    same box moved by the error onto the line blocks it. Both against the float64 numpy
+    reference (``helpers.np_workcell_margins`` on the moved box, the image by ``_np_uv``)."""
+    robot, cam, sc, plan = case
+    q_path = se.executed_joints(robot, plan, CFG)[::8]  # 8 configurations: the reference samples densely
+    T_base_obj = np.asarray(sc.T_base_obj(robot), float)
+    points = np.asarray(sc.points_obj, float)
+    q_mid = q_path[len(q_path) // 2]
+    c = (np_fk(robot, q_mid) @ np.asarray(sc.T_ee_cam, float))[:3, 3]
+    p0 = T_base_obj[:3, :3] @ points[0] + T_base_obj[:3, 3]
+    line = (p0 - c) / np.linalg.norm(p0 - c)
+    side = np.cross(line, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    T_box = np.eye(4)
+    T_box[:3, 3] = 0.5 * (c + p0) + 0.08 * side
+    scene = jv.Scene.create(boxes=[(T_box, 0.04)])
+    sc_cell = dataclasses.replace(sc, scene=scene)
+    f = jax.jit(lambda th: se.executed_margin(th, robot, cam, sc_cell, jnp.asarray(q_path)))
+    zero = se.zero_errors(robot.n, jnp.float64)
+    for shift in (0.0, -0.08):
+        d = np.r_[shift * side, 0.0, 0.0, 0.0]  # translation first
+        moved = jv.Scene.create(boxes=[(np_expm(np_twist_matrix(d)) @ T_box, 0.04)])
+        zero_th = {k: np.asarray(v, float) for k, v in zero.items()}
+        image = [_np_margin(cam, _np_uv(robot, cam, sc, q[None], zero_th)) for q in q_path]
+        work = [np_workcell_margins(robot, sc.T_ee_cam, T_base_obj, points, moved, q) for q in q_path]
+        ref = min(min(px, 1000.0 * min(occ, clr)) for px, (occ, clr) in zip(image, work))
+        got = float(f({**zero, "obstacles": jnp.asarray(d)}))
+        assert got == pytest.approx(ref, abs=1e-2)  # px: 10 um at 1 px per mm
+        assert (got > 0) if shift == 0.0 else (got < 0)

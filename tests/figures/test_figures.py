@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-from helpers import np_dh_frames  # noqa: E402
+from helpers import np_body_segments, np_dh_frames  # noqa: E402
 from PIL import Image  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
@@ -271,11 +271,13 @@ def _segment_hits_box(a, b, T, half) -> bool:
 
 @pytest.fixture(scope="module")
 def cell(paper, still):
-    """A 4 cm box on vertex 0's sight line at the start, and a table 10 cm above the base."""
+    """A 4 cm box on vertex 0's sight line at the start (the only thing that blocks sight lines:
+    self-occlusion off), and a table top 3 cm under the shoulder joint."""
     robot, cam, sc, cfg, plan = paper
     T = np.eye(4)
     T[:3, 3] = 0.5 * (still.arm[0, -1] + still.points_base[0])
-    scene = jv.Scene.create(boxes=[(T, (0.04, 0.04, 0.04))], table_z=0.1, dtype=np.float64)
+    scene = jv.Scene.create(boxes=[(T, (0.04, 0.04, 0.04))], table_z=0.3, dtype=np.float64, self_occlusion=False,
+                            target_is_obstacle=False)
     return scene, trajectory(robot, cam, sc, plan, cfg, scene=scene, frames=64)
 
 
@@ -287,11 +289,17 @@ def test_the_workcell_blocks_sight_lines_and_touches_links(paper, cell):
     assert hits[0, 0] and not hits.all()  # the box hides vertex 0 at the start, not everything all the time
     clear = np.abs(tr.occlusion_m) > 1e-6  # away from grazing lines the margin's sign is the slab test's
     np.testing.assert_array_equal(tr.occluded[clear], hits[clear])
-    # The links against the table 10 cm up: the base link, from the floor, always touches it.
-    r = tr.link_radius_m
-    low = np.minimum(tr.arm[:, :-1, 2], tr.arm[:, 1:, 2]) - r - 0.1
-    box = tr.clearance_m  # the table or the box, whichever is nearer
-    assert (box <= low + 1e-9).all() and tr.colliding[:, 0].all()
+    # The body drawn is the planner's: the numpy reference's link segments, then the camera body.
+    for f in (0, tr.frames // 2, tr.frames - 1):
+        ends, body, T_cam = np_body_segments(robot, tr.q[f], sc.T_ee_cam)
+        np.testing.assert_allclose(tr.body[f, :-1], ends, atol=1e-9)
+        np.testing.assert_allclose(tr.body[f, -1, 0], T_cam[:3, 3], atol=1e-9)
+    # Against the table: the first link stands on the mount; the shoulder's capsule (radius
+    # 4.5 cm, 3 cm above the table top) touches it in every frame.
+    on_table = np.concatenate([body > 1, [True]])
+    low = tr.body[..., 2].min(-1) - tr.body_radius_m - 0.3
+    assert (tr.clearance_m[:, on_table] <= low[:, on_table] + 1e-9).all()
+    assert tr.colliding[:, np.nonzero(body == 2)[0][0]].all() and not tr.colliding[:, ~on_table].any()
     fig, (ax3, axi) = figures.plan_figure(robot, cam, sc, plan, cfg, trajectory_=tr)
     labels = [ln.get_label() for ln in axi.get_lines()] + [ln.get_label() for ln in ax3.get_lines()]
     assert any(name.startswith("sight line blocked") for name in labels)
