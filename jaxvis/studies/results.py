@@ -212,7 +212,9 @@ def summary_markdown(s: dict) -> str:
                       f"(max {r['waypoints_after_max']}); joint travel median {r['joint_travel_median']:.2f} rad"]
         if "failure_causes" in s:
             fc = s["failure_causes"]
-            lines += ["", f"failures by cause ({s['failures']:,} tasks without a plan; the rest are NO_IK or INVALID)",
+            causeless = s["failures"] - sum(fc.values())
+            lines += ["", f"failures by cause ({s['failures']:,} tasks without a plan"
+                      + (f", {causeless:,} of them NO_IK or INVALID, which have none)" if causeless else ")"),
                       "", "| cause | tasks | rate |", "| --- | ---: | ---: |"]
             lines += [f"| {k} | {v:,} | {pct(v / s['n'])} |" for k, v in fc.items()]
             o, c = s["occlusion_m"], s["clearance_m"]
