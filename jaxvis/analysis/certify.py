@@ -56,6 +56,7 @@ from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot, joint_axes, link_lengths
 from jaxvis.motion.profiles import dense_s
 from jaxvis.planning.direct import segment
+from jaxvis.planning.planner import plan_legs
 from jaxvis.planning.problem import PlanConfig
 from jaxvis.planning.status import Status
 from jaxvis.scene import margins as cell
@@ -197,12 +198,8 @@ def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, bud
     """
     X_world = se3.transform_points(scenario.T_base_obj(robot), jnp.asarray(scenario.points_obj))
     view = cell.scenario_view(robot, scenario)
-    wp = jnp.asarray(plan.waypoints)
-    S = wp.shape[0] - 1 if segments is None else int(segments)
-    wp = wp[: S + 1]
-    used = jnp.arange(S) < plan.n_waypoints + 1
+    qa, qb, used, k = plan_legs(plan, cfg, segments)
     is_direct = plan.status == Status.DIRECT
-    k = jnp.where(is_direct, jnp.maximum(plan.scheme, 0), len(cfg.schemes))  # len: the waypoint scheme
     cartesian = jnp.asarray([s == "cartesian" for s in cfg.schemes] + [False])[k]
     names = [s if s != "cartesian" else "linear" for s in cfg.schemes] + [cfg.waypoint_scheme]
 
@@ -213,7 +210,7 @@ def certify_plan(robot: Robot, cam: Camera, scenario, plan, cfg: PlanConfig, bud
         c = _certify(robot, cam, scenario.T_ee_cam, X_world, qa, qb, seg, cfg, budget, split, view)
         return c._replace(certified=c.certified & ~cartesian)
 
-    c = jax.vmap(one)(wp[:-1], wp[1:])
+    c = jax.vmap(one)(qa, qb)
     c = c._replace(certified=jnp.where(used, c.certified, True), sampled_visible=jnp.where(used, c.sampled_visible, True))
     has_path = is_direct | (plan.status == Status.WAYPOINTS)
-    return c, has_path & jnp.all(c.certified) & (plan.n_waypoints + 1 <= S)
+    return c, has_path & jnp.all(c.certified) & (plan.n_waypoints + 1 <= used.shape[0])

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from jaxvis._types import Array
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.direct import evaluate_direct, evaluate_path, segment, segment_report
+from jaxvis.planning.planner import plan_legs
 from jaxvis.planning.problem import PlanConfig, Scenario
 from jaxvis.planning.status import Status, failing_waypoints
 from jaxvis.scene import margins as cell
@@ -77,13 +78,8 @@ def plan_segments(robot: Robot, cam: Camera, scenario: Scenario, plan, cfg: Plan
     ``2**max_depth``; a leading segment axis) and the mask of the used ones: a direct plan's
     move under its scheme, waypoint segments under ``cfg.waypoint_scheme``."""
     view = cell.scenario_view(robot, scenario)
-    wp = jnp.asarray(plan.waypoints)
-    S = wp.shape[0] - 1 if segments is None else int(segments)
-    wp = wp[: S + 1]
-    used = jnp.arange(S) < plan.n_waypoints + 1
-    is_direct = plan.status == Status.DIRECT
+    qa, qb, used, k = plan_legs(plan, cfg, segments)
     names = list(cfg.schemes) + [cfg.waypoint_scheme]
-    k = jnp.where(is_direct, jnp.maximum(plan.scheme, 0), len(cfg.schemes))
     joint = [n for n in names if n != "cartesian"]
 
     def one(qa, qb):
@@ -99,7 +95,7 @@ def plan_segments(robot: Robot, cam: Camera, scenario: Scenario, plan, cfg: Plan
             rep = jax.tree_util.tree_map(lambda a, b: jnp.where(is_cart, a, b), cart, rep)
         return rep
 
-    return jax.vmap(one)(wp[:-1], wp[1:]), used
+    return jax.vmap(one)(qa, qb), used
 
 
 def has_path(plan) -> Array:

@@ -69,6 +69,19 @@ class Plan(NamedTuple):
     waypoints_before_shortcut: Array
 
 
+def plan_legs(plan: Plan, cfg: PlanConfig, segments: int | None = None):
+    """A plan's first ``segments`` segments (static; default all ``2**max_depth``): their ends
+    ``(q_a, q_b)`` ``(S, n)``, the mask ``(S,)`` of the used ones, and the index ``k`` of the
+    scheme they run under in ``list(cfg.schemes) + [cfg.waypoint_scheme]`` (a direct plan's own,
+    else the waypoint scheme). Jittable, vmappable."""
+    wp = jnp.asarray(plan.waypoints)
+    S = wp.shape[0] - 1 if segments is None else int(segments)
+    wp = wp[: S + 1]
+    used = jnp.arange(S) < plan.n_waypoints + 1
+    k = jnp.where(plan.status == Status.DIRECT, jnp.maximum(plan.scheme, 0), len(cfg.schemes))
+    return wp[:-1], wp[1:], used, k
+
+
 def ends_visible(robot: Robot, cam: Camera, scenario: Scenario, border_px) -> Array:
     """The target fully in view (with ``border_px``) at the start and in the goal view."""
     view = cell.scenario_view(robot, scenario)
