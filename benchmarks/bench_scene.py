@@ -8,7 +8,10 @@ device) three ways: no scene (the image alone); a scene without obstacles (the t
 the target, the arm's 6 links as capsules checked for self-occlusion and against the table and
 the target, the camera body); and that scene with 4 boxes around the target. The figures of
 issue 20 are the second's overhead over the first (target: at most 25 %) and the third's rate
-(target: 20 M samples/s).
+(target: 20 M samples/s). Each row also gives XLA's count of the margin kernel's floating-point
+operations a sample (``cost_analysis``), the rate the evaluation runs them at, and the 4-box
+row's ceiling at this CPU's float32 peak: how far the exact distance kernels are from the
+target, whatever their efficiency.
 """
 
 from __future__ import annotations
@@ -48,6 +51,21 @@ def _scene(sc, robot, n: int, boxes: int, dtype):
                                camera_size_m=rep(cell.camera_size_m), clearance_m=rep(cell.clearance_m))
 
 
+def _kernel_flops(robot, cam, sc, border_px) -> float:
+    """XLA's count of floating-point operations a sample of the margin kernel alone
+    (``scene.margins.min_margin_at`` over 1,000 configurations of the first scenario): the
+    evaluation's own count would read its ``lax.map`` loop's body once, not once a batch."""
+    from jaxvis.scene import margins as cell
+
+    one = jax.tree_util.tree_map(lambda x: x[0], sc)
+    view = cell.scenario_view(robot, one)
+    qs = jnp.zeros((1000, robot.n), robot.dtype)
+    f = jax.jit(lambda v, qs: jax.vmap(lambda q: cell.min_margin_at(robot, cam, v, q, border_px))(qs))
+    ca = f.lower(view, qs).compile().cost_analysis()
+    ca = ca[0] if isinstance(ca, (list, tuple)) else ca
+    return float((ca or {}).get("flops", float("nan"))) / 1000
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=2000)
@@ -67,9 +85,17 @@ def main(argv=None) -> int:
         s = sc if boxes is None else dataclasses.replace(sc, scene=_scene(sc, robot, args.n, boxes, dt))
         m = measure(fn, robot, cam, s, repeats=args.repeats)
         m.pop("_compiled")
-        rows[name] = {**m, "samples_per_s": work / m["median_s"]}
+        flops = _kernel_flops(robot, cam, s, cfg.border_px)
+        rows[name] = {**m, "samples_per_s": work / m["median_s"], "flops_per_sample": flops,
+                      "gflops": flops * work / m["median_s"] / 1e9}
         print(f"{name:22s} {work / m['median_s'] / 1e6:8.2f} M samples/s   median {m['median_s']:.3f} s   "
-              f"compile {m['compile_s']:.1f} s", flush=True)
+              f"compile {m['compile_s']:.1f} s   kernel {flops:,.0f} flops a sample (XLA's count), "
+              f"{rows[name]['gflops']:.1f} GFLOP/s", flush=True)
+    peak = environment().get("cpu_peak", {}).get("float32_gflops")
+    if peak:
+        f4 = rows["scene, 4 boxes"]["flops_per_sample"]
+        print(f"at this CPU's float32 peak ({peak:.0f} GFLOP/s) 4 boxes could reach at most {peak * 1e9 / f4 / 1e6:.2f} M "
+              f"samples/s; 20 M needs <= {peak * 1e9 / 20e6:,.0f} flops a sample")
     base = rows["image alone"]["median_s"]
     print(f"scene without obstacles: +{100 * (rows['scene, no obstacles']['median_s'] / base - 1):.0f} % "
           f"evaluation time (target <= 25 %); 4 boxes: {rows['scene, 4 boxes']['samples_per_s'] / 1e6:.2f} M "
