@@ -122,13 +122,18 @@ def plan_margins(robot: Robot, cam: Camera, scenario: Scenario, plan, cfg: PlanC
     return least(reps.min_margin), least(reps.min_occlusion_m), least(reps.min_clearance_m)
 
 
+def ends_cause(status) -> Array:
+    """The ``FailureCause`` of the end statuses (``NONE`` for any other), numpy or jax."""
+    return jnp.where(status == Status.NOT_VISIBLE_AT_ENDS, FailureCause.IMAGE, jnp.where(
+        status == Status.OCCLUDED_AT_ENDS, FailureCause.OCCLUSION, jnp.where(
+            status == Status.COLLISION_AT_ENDS, FailureCause.COLLISION, FailureCause.NONE))).astype(jnp.int32)
+
+
 def failure_cause(robot: Robot, cam: Camera, scenario: Scenario, plan, cfg: PlanConfig) -> Array:
     """The ``FailureCause`` of a plan's task (module notes; ``NONE`` where it has a plan)."""
     status = plan.status
-    ends = jnp.where(status == Status.NOT_VISIBLE_AT_ENDS, FailureCause.IMAGE, jnp.where(
-        status == Status.OCCLUDED_AT_ENDS, FailureCause.OCCLUSION, jnp.where(
-            status == Status.COLLISION_AT_ENDS, FailureCause.COLLISION, FailureCause.NONE)))
-    return jnp.where(tried_and_failed(status), _best_direct_cause(robot, cam, scenario, cfg), ends).astype(jnp.int32)
+    return jnp.where(tried_and_failed(status), _best_direct_cause(robot, cam, scenario, cfg),
+                     ends_cause(status)).astype(jnp.int32)
 
 
 def check_plan(robot: Robot, cam: Camera, scenario: Scenario, plan, cfg: PlanConfig, segments: int | None = None) -> PlanCheck:

@@ -6,8 +6,8 @@ import jax
 import numpy as np
 
 from jaxvis.analysis.workcell import (
-    FailureCause,
     PlanCheck,
+    ends_cause,
     failure_cause,
     has_path,
     plan_margins,
@@ -47,9 +47,7 @@ def check_batch(robot: Robot, cam: Camera, scenarios, plans, cfg: PlanConfig, ch
     B, C = plans.waypoints.shape[:2]
     out = [np.full(B, np.nan, dt) for _ in range(3)]
     status = np.asarray(plans.status)
-    cause = np.where(status == Status.NOT_VISIBLE_AT_ENDS, FailureCause.IMAGE, np.where(
-        status == Status.OCCLUDED_AT_ENDS, FailureCause.OCCLUSION, np.where(
-            status == Status.COLLISION_AT_ENDS, FailureCause.COLLISION, FailureCause.NONE))).astype(np.int32)
+    cause = np.array(ends_cause(status), np.int32)
     path = np.asarray(has_path(plans))
     pool = Pool(local_devices(devices, "check_batch"), robot, cam, cfg)
     try:
