@@ -18,8 +18,8 @@ Second derivatives leave out the closest points' motion: these kernels give grad
 Hessians.
 
 Inside, a point is an ``(x, y, z)`` triple of scalars (``jaxvis._xla``'s rule 1), so that under
-``vmap`` a sample's arithmetic fuses into elementwise loops; the box's candidate points are short
-arrays along a last axis.
+``vmap`` a sample's arithmetic fuses into elementwise loops; the box's candidate parameters are
+Python lists of such arrays, searched by select chains.
 """
 
 from __future__ import annotations

@@ -47,9 +47,9 @@ PX_PER_M = 1000.0
 #: A sight line stops this short of the camera and of the target point (m).
 SIGHT_TRIM_M = 1e-3
 #: Samples evaluated together when a scene is checked along a path (``lax.map``'s batch): the
-#: distance kernels' intermediates (a box's candidate points, per capsule and per sight line)
-#: are held for every sample evaluated at once, and a planner block of 256 tasks x 32 paths x
-#: 256 samples at once asked for 34 GB.
+#: distance kernels' intermediates (per capsule, sight line and obstacle) are held for every
+#: sample evaluated at once; a planner block of 256 tasks x 32 paths x 256 samples at once asked
+#: for 34 GB, and a batch of 32 ran slower than 8 (``benchmarks/bench_scene.py``).
 SCENE_BATCH = 8
 
 
