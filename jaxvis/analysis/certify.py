@@ -29,10 +29,11 @@ the interval. (A negative ``lower_bound_px`` is then no longer a bound: past the
 the folded pixels can be anywhere.)
 
 With a scene (``Scenario.scene``) the workcell's margins are certified the same way. No point
-of the arm's body (its link capsules' axes, the camera body's) is farther than ``L_j`` plus the
-camera body's length from joint ``j``'s axis, so over an interval it moves at most
-``D = sum_j delta_j (L_j + length)`` (an arc is longer than its chord). Distances between
-segments change by at most the largest displacement of their points, and the obstacles, the
+of the arm's body (its link capsules' axes, the camera's box) is farther than ``L_j`` plus
+``c = |(w/2, h/2, length)|`` (the box's farthest corner from the optical centre) from joint
+``j``'s axis, so over an interval it moves at most ``D = sum_j delta_j (L_j + c)`` (an arc is
+longer than its chord). Distances between sets change by at most the largest displacement of
+their points, and the obstacles, the
 table and the target stand still, so the clearance over the interval is at least its value at
 an end minus ``D``; a sight line's start (the camera centre, ``SIGHT_TRIM_M`` along the line)
 moves at most ``2 D``, its end not at all, so the occlusion margin falls by at most ``3 D``
@@ -131,7 +132,9 @@ def _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, border_px, view=None)
     if view is None or view.scene is None:
         return bound, m_samples
     ms = cell.map_samples(lambda q: cell.margins_at(robot, cam, view, q, border_px), qs)
-    D = jnp.sum(delta * (L + view.scene.camera_size_m[2]), axis=-1)  # (S-1,) m: any body point's travel
+    w, h, length = view.scene.camera_size_m[0], view.scene.camera_size_m[1], view.scene.camera_size_m[2]
+    corner = jnp.sqrt(0.25 * w * w + 0.25 * h * h + length * length)
+    D = jnp.sum(delta * (L + corner), axis=-1)  # (S-1,) m: any body point's travel
     occ = jnp.maximum(ms.occlusion_m[:-1], ms.occlusion_m[1:]) - 3 * D
     clr = jnp.maximum(ms.clearance_m[:-1], ms.clearance_m[1:]) - D
     bound = jnp.minimum(bound, cell.PX_PER_M * jnp.minimum(occ, clr))

@@ -7,6 +7,7 @@ margins over its obstacles. This module only re-exports them.
 
 from jaxvis.scene import geometry, scene
 from jaxvis.scene.geometry import (
+    box_box_margin,
     box_signed_distance,
     capsule_box_margin,
     capsule_capsule_margin,
@@ -22,6 +23,7 @@ from jaxvis.scene.scene import Scene, capsule_margin, segment_margin
 __all__ = [
     "Scene",
     "capsule_margin",
+    "box_box_margin",
     "box_signed_distance",
     "capsule_box_margin",
     "capsule_capsule_margin",

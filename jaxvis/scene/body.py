@@ -1,5 +1,5 @@
-"""The arm's body as capsules: one or two per link along the kinematic chain, the camera's mount
-and the camera body, in the link-0 frame at a configuration ``q``.
+"""The arm's body: capsules, one or two per link along the kinematic chain and the camera's
+mount, and the camera body as a box, in the link-0 frame at a configuration ``q``.
 
 A link of a DH table runs through the two offsets that reach the next joint (``d`` along the
 joint's axis, ``a`` along the common normal, in the table's order), so a link with both is an
@@ -17,16 +17,18 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax.numpy as jnp
+
 from jaxvis._xla import ident, sincos
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot, axis_entries, joint_step
 
-#: Default capsule radius (m) of every link: a conservative estimate for the catalogue's arms
-#: (the A465's and the Puma's forearms are about 9 cm across, the UR e-Series' tubes 9 to 13 cm
-#: at their joints, the Panda's links about 11 cm); set per link with ``Scene.create``.
+#: Capsule radius (m) of every link of an arm that carries none (``Robot.link_radius_m`` is
+#: ``None``: a user's DH table or URDF): the catalogue's smallest arm's; set it per link on the
+#: robot or in ``Scene.create``.
 LINK_RADIUS_M = 0.045
-#: Default camera body (m): width (x), height (y) and length behind the optical centre (-z) of
-#: an industrial machine-vision camera with its lens.
+#: Default camera body (m), a box: width (x), height (y) and length behind the optical centre
+#: (-z) of an industrial machine-vision camera with its lens.
 CAMERA_SIZE_M = (0.06, 0.06, 0.10)
 
 
@@ -37,6 +39,14 @@ class Segment(NamedTuple):
     a: tuple
     b: tuple
     body: int
+
+
+def link_radii(robot: Robot, override=None):
+    """Each body's capsule radius ``(n,)`` m: ``override`` (a ``Scene``'s ``link_radius_m``, one
+    value or one per joint) where given, else the robot's own, else ``LINK_RADIUS_M``."""
+    r = override if override is not None else robot.link_radius_m
+    like = jnp.asarray(robot.qlim).dtype
+    return jnp.broadcast_to(jnp.asarray(LINK_RADIUS_M if r is None else r, like), (robot.n,))
 
 
 def _add(u, v, k=1.0):
@@ -84,6 +94,14 @@ def arm_segments(robot: Robot, q, T_flange_cam: se3.Rt, keep=ident) -> tuple[lis
 
 
 def camera_axis(T_0_cam: se3.Rt, length_m) -> tuple[tuple, tuple]:
-    """The camera body's capsule axis: from the optical centre back ``length_m`` along -z."""
+    """The camera body's axis: from the optical centre back ``length_m`` along -z."""
     back = (T_0_cam.R[2], T_0_cam.R[5], T_0_cam.R[8])
     return T_0_cam.p, _add(T_0_cam.p, back, -length_m)
+
+
+def camera_box(T_0_cam: se3.Rt, size_m) -> tuple[tuple, tuple, tuple]:
+    """The camera body as ``geometry.box_frame3``'s box ``(R, centre, half-extents)``: the
+    camera's axes, ``size_m = (width, height, length)`` (m) across x, y and behind the optical
+    centre along -z (the lens's front is the centre: the sight lines start there)."""
+    w, h, length = size_m[0], size_m[1], size_m[2]
+    return T_0_cam.R, camera_axis(T_0_cam, 0.5 * length)[1], (0.5 * w, 0.5 * h, 0.5 * length)

@@ -33,6 +33,7 @@ from jaxvis._types import Array
 from jaxvis._xla import safe_sqrt
 
 __all__ = [
+    "box_box_margin",
     "box_signed_distance",
     "capsule_box_margin",
     "capsule_capsule_margin",
@@ -386,6 +387,21 @@ def capsule_box_margin(a0: Array, a1: Array, ra, T_world_box: Array, half_extent
     return segment_box_margin(a0, a1, T, h) - ra
 
 
+def box_box_margin(T_world_a: Array, half_a: Array, T_world_b: Array, half_b: Array) -> Array:
+    """Signed margin (m) between the oriented boxes ``(T_world_a, half_a)`` and ``(T_world_b,
+    half_b)``: their Euclidean distance where apart, minus the penetration depth (the shortest
+    translation that separates them) where they overlap. Exact both ways (``box_box_margin3``).
+    Gradient in the poses as for ``box_signed_distance``."""
+    Ta, ha, Tb, hb = _floats(T_world_a, half_a, T_world_b, half_b)
+
+    def rt(T):
+        return tuple(T[..., i, j] for i in range(3) for j in range(3)), tuple(T[..., i, 3] for i in range(3))
+
+    Ra, ta = rt(Ta)
+    Rb, tb = rt(Tb)
+    return box_box_margin3(Ra, ta, _xyz(ha), Rb, tb, _xyz(hb))
+
+
 # --------------------------------------------------------------------------- triples of arrays
 # The batched entry points (``scene.margins``' kernels): every point an ``(x, y, z)`` triple of
 # arrays that broadcast together, so that one call measures every pair of, say, N sight lines
@@ -415,6 +431,12 @@ def box_frame3(x, R, t):
     return tuple(R[j] * w[0] + R[3 + j] * w[1] + R[6 + j] * w[2] for j in range(3))
 
 
+def box_signed_distance3(x, R, t, h) -> Array:
+    """``box_signed_distance`` on triples: the point ``x``, the box as in ``segment_box_margin3``."""
+    y = box_frame3(x, R, t)
+    return safe_sqrt(_box_outside_sq(y, h)) + jnp.minimum(_box_depth_lines(y, h), 0.0)
+
+
 def segment_box_margin3(p0, p1, R, t, h) -> Array:
     """``segment_box_margin`` on triples: the box as ``box_frame3``'s ``R``, ``t`` and its
     half-extents ``h`` (a triple)."""
@@ -424,3 +446,90 @@ def segment_box_margin3(p0, p1, R, t, h) -> Array:
 def dot3(u, v) -> Array:
     """``u . v`` of two triples."""
     return _dot(u, v)
+
+
+def _edge_table():
+    start = [[0.0] * 12 for _ in range(3)]
+    run = [[0.0] * 12 for _ in range(3)]
+    k = 0
+    for i in range(3):
+        for sj in (1.0, -1.0):
+            for sk in (1.0, -1.0):
+                start[i][k], start[(i + 1) % 3][k], start[(i + 2) % 3][k] = -1.0, sj, sk
+                run[i][k] = 2.0
+                k += 1
+    return tuple(map(tuple, start)), tuple(map(tuple, run))
+
+
+#: A box's 12 edges as coefficients of its half-axes: edge k starts at ``sum_l start[l][k] e_l``
+#: and runs ``sum_l run[l][k] e_l``; and its 8 corners, ``sum_l corner[l][k] e_l``.
+_EDGE_START, _EDGE_RUN = _edge_table()
+_CORNER = tuple(tuple(1.0 if (k >> (2 - j)) & 1 else -1.0 for k in range(8)) for j in range(3))
+
+
+def _box_sat(c, tA, ha, hb, dtype):
+    """The separating-axis value of two boxes: the largest, over the 15 candidate axes (the 3 + 3
+    face normals and the 9 edge cross products), of the gap between their projections (m).
+    ``c[i][j] = A_i . B_j`` (the axes' cosines), ``tA`` the centre offset ``b - a`` in ``a``'s
+    frame. Positive exactly where the boxes are apart (then a lower bound on their distance); where
+    they overlap, minus the penetration depth, which for two boxes lies along one of these axes."""
+    eps, _ = _limits(dtype)
+    ac = [[jnp.abs(c[i][j]) for j in range(3)] for i in range(3)]
+    tB = [_sum([c[i][j] * tA[i] for i in range(3)]) for j in range(3)]
+    gaps = [jnp.abs(tA[i]) - ha[i] - _sum([hb[j] * ac[i][j] for j in range(3)]) for i in range(3)]
+    gaps += [jnp.abs(tB[j]) - hb[j] - _sum([ha[i] * ac[i][j] for i in range(3)]) for j in range(3)]
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            # |A_i x B_j|^2 = 1 - c_ij^2, read as the sum of B_j's other two components in a's
+            # frame (no cancellation). The cosines carry an error ~eps, which the normalization
+            # divides by |A_i x B_j|; edges within sqrt(eps) rad of parallel get no axis of their
+            # own, which costs at most ~sqrt(eps) times the boxes' size, as the error would.
+            nn = c[i1][j] * c[i1][j] + c[i2][j] * c[i2][j]
+            ok = nn > eps
+            inv = jax.lax.rsqrt(jnp.where(ok, nn, 1.0))
+            gap = (jnp.abs(tA[i2] * c[i1][j] - tA[i1] * c[i2][j])
+                   - ha[i1] * ac[i2][j] - ha[i2] * ac[i1][j] - hb[j1] * ac[i][j2] - hb[j2] * ac[i][j1])
+            gaps.append(jnp.where(ok, gap * inv, -jnp.inf))
+    return _max(gaps)
+
+
+def box_box_margin3(Ra, ta, ha, Rb, tb, hb) -> Array:
+    """``box_box_margin`` on triples: each box as ``box_frame3``'s rotation ``R`` (9 entries row
+    by row), centre ``t`` and half-extents ``h`` (triples; any broadcasting shapes).
+
+    Apart, the closest pair of points can be taken on an edge of ``a`` or at a vertex of ``b``
+    (two faces' interiors are closest only when parallel, and then an edge or a vertex is as
+    close), so the distance is the least of ``a``'s 12 edges' distances to ``b`` (the outside
+    search of ``segment_box_margin``) and ``b``'s 8 vertices' to ``a``: exact, about a third of
+    the cost of the 24 edge-box margins. Whether they are apart, and the penetration depth where
+    not, come from the separating-axis test, which is exact for both (``_box_sat``).
+    """
+    dtype = _dtype3(Ra, ta, ha, Rb, tb, hb)
+    eps, _ = _limits(dtype)
+    A = [(Ra[i], Ra[3 + i], Ra[6 + i]) for i in range(3)]  # a's axes (the columns of Ra)
+    B = [(Rb[j], Rb[3 + j], Rb[6 + j]) for j in range(3)]
+    c = [[_dot(A[i], B[j]) for j in range(3)] for i in range(3)]
+    T = _sub(tb, ta)
+    tA = tuple(_dot(A[i], T) for i in range(3))  # b's centre in a's frame
+    sat = _box_sat(c, tA, ha, hb, dtype)
+
+    # a's 12 edges in b's frame, on a trailing axis (one copy of the outside search in the
+    # program, not 12: the gradient's program compiled in minutes): an edge along a's axis i
+    # starts at the corner y0 - e_i + s_j e_j + s_k e_k and runs 2 e_i, with e_l = ha_l A_l
+    # seen from b.
+    y0 = tuple(-_sum([c[i][j] * tA[i] for i in range(3)]) for j in range(3))
+    e = [tuple(ha[i] * c[i][j] for j in range(3)) for i in range(3)]
+    start, run, corner = ([jnp.asarray(x, dtype) for x in table] for table in (_EDGE_START, _EDGE_RUN, _CORNER))
+    p = tuple(y0[m][..., None] + _sum([start[i] * e[i][m][..., None] for i in range(3)]) for m in range(3))
+    d = tuple(_sum([run[i] * e[i][m][..., None] for i in range(3)]) for m in range(3))
+    hb_ = tuple(jnp.asarray(x)[..., None] for x in hb)
+    t = _outside_t(_nograd(p), _nograd(d), _nograd(hb_), eps)
+    edges = jnp.min(_box_outside_sq(_along(p, d, t), hb_), axis=-1)
+    # b's 8 vertices in a's frame: tA + sum_j +-hb_j B_j seen from a.
+    f = [tuple(hb[j] * c[i][j] for i in range(3)) for j in range(3)]
+    z = tuple(tA[m][..., None] + _sum([corner[j] * f[j][m][..., None] for j in range(3)]) for m in range(3))
+    verts = jnp.min(_box_outside_sq(z, tuple(jnp.asarray(x)[..., None] for x in ha)), axis=-1)
+    sq = [edges, verts]
+    return jnp.where(sat > 0.0, safe_sqrt(_min(sq)), sat)

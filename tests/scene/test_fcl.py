@@ -61,10 +61,11 @@ def _random_pose(rng, spread):
 
 def test_capsule_box_sphere_and_capsule_clearances_match_fcl():
     rng = np.random.default_rng(7)
-    gaps = {"capsule": [], "box": [], "sphere": []}
+    gaps = {"capsule": [], "box": [], "sphere": [], "box-box": []}
     cap_cap = jax.jit(geometry.capsule_capsule_margin)
     cap_box = jax.jit(geometry.capsule_box_margin)
     cap_sph = jax.jit(geometry.capsule_sphere_margin)
+    box_box = jax.jit(geometry.box_box_margin)
     for _ in range(200):
         a0, a1, b0, b1 = rng.uniform(-0.5, 0.5, (4, 3))
         ra, rb = rng.uniform(0.01, 0.1, 2)
@@ -78,13 +79,17 @@ def test_capsule_box_sphere_and_capsule_clearances_match_fcl():
         ref = _distance(_capsule(a0, a1, ra), fcl.CollisionObject(fcl.Sphere(float(rb)), fcl.Transform(np.eye(3), b0)))
         if ref > 1e-3:
             gaps["sphere"].append(_agrees(cap_sph(a0, a1, ra, b0, rb), ref))
+        Tb, half_b = _random_pose(rng, 0.4), rng.uniform(0.02, 0.2, 3)
+        ref = _distance(_box(T, half), _box(Tb, half_b))
+        if ref > 1e-3:
+            gaps["box-box"].append(_agrees(box_box(T, half, Tb, half_b), ref))
     for kind, g in gaps.items():
         assert len(g) >= 50 and np.median(g) < 1e-7, (kind, len(g), np.median(g))  # enough cases, close
 
 
 def test_the_arms_body_clearance_matches_fcl():
-    """At random configurations, each body capsule's clearance (``body_margins``; no table, no
-    target box) is its least fcl distance to the scene's boxes."""
+    """At random configurations, each body capsule's clearance and the camera box's
+    (``body_margins``; no table, no target box) is its least fcl distance to the scene's boxes."""
     rng = np.random.default_rng(3)
     robot = jv.robots.crs_a465()
     boxes = [(_random_pose(rng, 0.6), rng.uniform(0.05, 0.3, 3)) for _ in range(3)]
@@ -100,11 +105,18 @@ def test_the_arms_body_clearance_matches_fcl():
     bm = jax.tree_util.tree_map(np.asarray, at(qs))
     T_base = np.asarray(robot.T_base, float)
     gaps = []
+    w, h, length = np.asarray(scene.camera_size_m, float)
     for f in range(qs.shape[0]):
         for c in range(bm.a.shape[1]):
-            a = T_base[:3, :3] @ bm.a[f, c] + T_base[:3, 3]
-            b = T_base[:3, :3] @ bm.b[f, c] + T_base[:3, 3]
-            ref = min(_distance(_capsule(a, b, bm.radius_m[f, c]), _box(T, h / 2)) for T, h in boxes)
+            if c < bm.a.shape[1] - 1:
+                a = T_base[:3, :3] @ bm.a[f, c] + T_base[:3, 3]
+                b = T_base[:3, :3] @ bm.b[f, c] + T_base[:3, 3]
+                body = _capsule(a, b, bm.radius_m[f, c])
+            else:  # the camera body: the box behind the lens
+                T_cam = np.asarray(jv.fk(robot, qs[f]), float) @ T_ee_cam
+                T_cam[:3, 3] -= 0.5 * length * T_cam[:3, 2]
+                body = _box(T_cam, (w / 2, h / 2, length / 2))
+            ref = min(_distance(body, _box(T, hh / 2)) for T, hh in boxes)
             if ref > 1e-3:
                 gaps.append(_agrees(bm.clearance_m[f, c], ref))
             elif ref <= 0.0:

@@ -16,7 +16,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import ref_box_sd, ref_point_segment, ref_segment_box, ref_segment_segment
+from helpers import (
+    ref_box_box,
+    ref_box_edges,
+    ref_box_sd,
+    ref_point_segment,
+    ref_segment_box,
+    ref_segment_segment,
+)
 
 from jaxvis import scene
 from jaxvis.scene import geometry
@@ -396,3 +403,125 @@ def test_float32_gradients_are_float32_and_finite():
     # A Python float radius keeps float32 (it is weakly typed); float64 anywhere widens.
     assert jax.eval_shape(geometry.capsule_capsule_margin, p0, p1, 0.1, q0, q1, 0.2).dtype == jnp.float32
     assert jax.eval_shape(geometry.capsule_capsule_margin, p0, p1, jnp.float64(0.1), q0, q1, 0.2).dtype == jnp.float64
+
+
+# --------------------------------------------------------------------------- box against box
+
+BOX_BOX = jax.jit(jax.vmap(scene.box_box_margin))
+BOX_BOX_GRAD = jax.jit(jax.vmap(jax.grad(scene.box_box_margin, argnums=(0, 1, 2, 3))))
+
+
+def _box_pairs(rng, n):
+    """Random pairs of posed boxes (a third to a half overlapping), with the families the test
+    must survive: one in 8 with the same orientation (every edge of one parallel to three of the
+    other's: the cross axes degenerate), one in 8 turned 1e-6 rad from that, one in 8 with a face
+    2 mm from the other's face and parallel to it."""
+    Ta = np.stack([_pose(_rotation(rng), rng.uniform(-0.3, 0.3, 3)) for _ in range(n)])
+    Tb = np.stack([_pose(_rotation(rng), rng.uniform(-0.3, 0.3, 3)) for _ in range(n)])
+    ha, hb = rng.uniform(0.02, 0.3, (n, 3)), rng.uniform(0.02, 0.3, (n, 3))
+    fam = np.arange(n) % 8
+    for i in np.flatnonzero(fam == 0):
+        Tb[i, :3, :3] = Ta[i, :3, :3]
+    for i in np.flatnonzero(fam == 1):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        Tb[i, :3, :3] = Ta[i, :3, :3] @ (np.eye(3) + 1e-6 * K)
+        Tb[i, :3, :3] = np.linalg.qr(Tb[i, :3, :3])[0] * np.sign(np.diag(np.linalg.qr(Tb[i, :3, :3])[1]))
+    for i in np.flatnonzero(fam == 2):  # b's face parallel to a's +x face, 2 mm out
+        Tb[i, :3, :3] = Ta[i, :3, :3]
+        shift = np.array([ha[i, 0] + hb[i, 0] + 2e-3, *rng.uniform(-0.1, 0.1, 2)])
+        Tb[i, :3, 3] = Ta[i, :3, 3] + Ta[i, :3, :3] @ shift
+    return Ta, ha, Tb, hb
+
+
+@pytest.fixture(scope="module")
+def box_pairs():
+    Ta, ha, Tb, hb = _box_pairs(np.random.default_rng(4242), 192)
+    ref = np.array([ref_box_box(*x) for x in zip(Ta, ha, Tb, hb)])
+    return (Ta, ha, Tb, hb), ref
+
+
+def test_box_box_margin_matches_the_reference(box_pairs):
+    (Ta, ha, Tb, hb), ref = box_pairs
+    got = np.asarray(BOX_BOX(Ta, ha, Tb, hb))
+    apart = ref > 0
+    assert 40 <= apart.sum() <= len(ref) - 40  # both signs, in numbers
+    np.testing.assert_allclose(got[apart], ref[apart], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[~apart], ref[~apart], rtol=0, atol=1e-12)
+    # the families: the parallel faces 2 mm apart are exactly that
+    np.testing.assert_allclose(got[2::8], 2e-3, rtol=0, atol=1e-12)
+
+
+def test_box_box_penetration_is_the_least_overlap_over_all_directions(box_pairs):
+    """Where the boxes overlap, minus the margin is the shortest translation that separates them:
+    the least over all unit directions of the overlap of their projections. Sampled on 20,000
+    directions (independent of the 15 axes), that least is an upper bound within ~1 % of size."""
+    (Ta, ha, Tb, hb), ref = box_pairs
+    got = np.asarray(BOX_BOX(Ta, ha, Tb, hb))
+    u = np.random.default_rng(5).normal(size=(20000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    for i in np.flatnonzero(ref <= 0)[:40]:
+        ca = ref_box_edges(Ta[i], ha[i]).reshape(-1, 3) @ u.T
+        cb = ref_box_edges(Tb[i], hb[i]).reshape(-1, 3) @ u.T
+        overlap = np.minimum(ca.max(0) - cb.min(0), cb.max(0) - ca.min(0)).min()
+        assert -got[i] <= overlap + 1e-12
+        assert overlap + got[i] <= 0.02 * max(ha[i].max(), hb[i].max())
+
+
+def test_box_box_margin_is_symmetric(box_pairs):
+    """Swapping the boxes swaps whose edges and whose vertices are searched: the same value."""
+    (Ta, ha, Tb, hb), _ = box_pairs
+    np.testing.assert_allclose(np.asarray(BOX_BOX(Ta, ha, Tb, hb)), np.asarray(BOX_BOX(Tb, hb, Ta, ha)),
+                               rtol=0, atol=1e-12)
+
+
+def _turned(T, w, v, eps):
+    """``T`` moved by ``eps`` along the twist ``(w, v)``: turned by ``exp(eps [w]x)`` on the left
+    about its centre, shifted by ``eps v`` (Rodrigues in float64)."""
+    theta = eps * np.linalg.norm(w)
+    k = w / np.linalg.norm(w)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    out = T.copy()
+    out[:3, :3] = (np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K) @ T[:3, :3]
+    out[:3, 3] += eps * v
+    return out
+
+
+def test_box_box_gradients_agree_with_central_differences():
+    """Along rotations and shifts of either box and changes of its size (the poses stay rigid:
+    off SO(3) the 20 candidates' formulas, equal on it, part, and so do their gradients)."""
+    Ta, ha, Tb, hb = _box_pairs(np.random.default_rng(17), 64)
+    keep = np.arange(64) % 8 >= 3  # generic cases: no kink within a step
+    Ta, ha, Tb, hb = Ta[keep], ha[keep], Tb[keep], hb[keep]
+    n = len(Ta)
+    g = [np.asarray(x) for x in BOX_BOX_GRAD(Ta, ha, Tb, hb)]
+    assert _all_finite(g)
+    rng, step = np.random.default_rng(3), 1e-6
+    for _ in range(4):
+        w, v, dh = rng.normal(size=(2, n, 3)), rng.normal(size=(2, n, 3)), rng.normal(size=(2, n, 3))
+        moved = []
+        for sign in (1.0, -1.0):
+            A = np.stack([_turned(Ta[i], w[0, i], v[0, i], sign * step) for i in range(n)])
+            B = np.stack([_turned(Tb[i], w[1, i], v[1, i], sign * step) for i in range(n)])
+            moved.append(np.asarray(BOX_BOX(A, ha + sign * step * dh[0], B, hb + sign * step * dh[1])))
+        fd = (moved[0] - moved[1]) / (2 * step)
+        directional = 0.0
+        for k, (T, wk, vk) in enumerate(((Ta, w[0], v[0]), (Tb, w[1], v[1]))):
+            dT = np.zeros_like(T)
+            dT[:, :3, :3] = np.cross(wk[:, :, None], T[:, :3, :3], axis=1)  # [w]x R, column by column
+            dT[:, :3, 3] = vk
+            directional = directional + np.sum(g[2 * k] * dT, axis=(1, 2)) + np.sum(g[2 * k + 1] * dh[k], axis=1)
+        np.testing.assert_allclose(directional, fd, rtol=1e-5, atol=1e-7)
+
+
+def test_box_box_float32_within_rounding_of_float64(box_pairs):
+    (Ta, ha, Tb, hb), _ = box_pairs
+    got64 = np.asarray(BOX_BOX(Ta, ha, Tb, hb))
+    got32 = np.asarray(BOX_BOX(*(x.astype(np.float32) for x in (Ta, ha, Tb, hb))))
+    assert got32.dtype == np.float32
+    generic = np.arange(len(got64)) % 8 >= 2
+    np.testing.assert_allclose(got32[generic], got64[generic], rtol=0, atol=2e-6)
+    # Edges within sqrt(eps) rad of parallel get no axis of their own: off by at most ~sqrt(eps)
+    # times the boxes' size (geometry._box_sat), and never on the unsafe side by more.
+    np.testing.assert_allclose(got32[~generic], got64[~generic], rtol=0, atol=3e-4)
