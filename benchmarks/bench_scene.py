@@ -43,7 +43,7 @@ def _scene(sc, robot, n: int, boxes: int, dtype):
         poses[:, k, 2, 3] = table + 0.15
     cell = jv.Scene.create(boxes=[(np.eye(4), (0.1, 0.1, 0.3))] * boxes, table_z=0.0, dtype=dtype)
     arr = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    rep = lambda x: jnp.broadcast_to(x, (n,) + x.shape)  # noqa: E731
+    rep = lambda x: None if x is None else jnp.broadcast_to(x, (n,) + x.shape)  # noqa: E731
     return dataclasses.replace(cell, box_poses=arr(poses), box_half_extents=rep(cell.box_half_extents),
                                sphere_centres=rep(cell.sphere_centres), sphere_radii=rep(cell.sphere_radii),
                                capsule_ends=rep(cell.capsule_ends), capsule_radii=rep(cell.capsule_radii),

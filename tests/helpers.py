@@ -414,6 +414,38 @@ def ref_segment_box(p0, p1, T, h, samples=20001):
     return ref_min_along(f, y0, y1, samples)
 
 
+def ref_box_edges(T, h):
+    """The 12 edges ``(12, 2, 3)`` of the box ``(T (4, 4), half-extents h (3,))``."""
+    s = np.array([[x, y, z] for x in (1, -1) for y in (1, -1) for z in (1, -1)], float)
+    corners = (s * np.asarray(h, float)) @ np.asarray(T, float)[:3, :3].T + np.asarray(T, float)[:3, 3]
+    pairs = [(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(s[i] != s[j]) == 1]
+    return np.asarray([[corners[i], corners[j]] for i, j in pairs])
+
+
+def ref_box_box(Ta, ha, Tb, hb, samples=20001):
+    """Signed margin between two boxes: apart, the least of all 24 edges' dense distances to the
+    other box; overlapping, minus the least overlap of their projections on every axis that can
+    separate two boxes (the 6 face normals and the 9 edge cross products, by ``np.cross``)."""
+    Ta, Tb = np.asarray(Ta, float), np.asarray(Tb, float)
+    Ea, Eb = ref_box_edges(Ta, ha), ref_box_edges(Tb, hb)
+    corners_a, corners_b = Ea.reshape(-1, 3), Eb.reshape(-1, 3)
+    axes = [Ta[:3, i] for i in range(3)] + [Tb[:3, j] for j in range(3)]
+    axes += [np.cross(Ta[:3, i], Tb[:3, j]) for i in range(3) for j in range(3)]
+    gaps = []
+    for u in axes:
+        if np.linalg.norm(u) < 1e-9:
+            continue
+        u = u / np.linalg.norm(u)
+        pa, pb = corners_a @ u, corners_b @ u
+        gaps.append(max(pb.min() - pa.max(), pa.min() - pb.max()))
+    sat = max(gaps)
+    if sat <= 0:
+        return sat
+    d_a = ref_segment_box(Ea[:, 0], Ea[:, 1], np.broadcast_to(Tb, (12, 4, 4)), np.broadcast_to(hb, (12, 3)), samples)[1]
+    d_b = ref_segment_box(Eb[:, 0], Eb[:, 1], np.broadcast_to(Ta, (12, 4, 4)), np.broadcast_to(ha, (12, 3)), samples)[1]
+    return float(min(d_a.min(), d_b.min()))
+
+
 def np_body_segments(robot: jv.Robot, q, T_ee_cam):
     """The arm's body in the world frame, from ``np_dh_frames``: ``(ends (K, 2, 3), body (K,))``
     per link segment (the ``d`` and ``a`` legs of a DH link; a chain's offset), the flange leg and
@@ -462,7 +494,8 @@ def np_workcell_margins(robot: jv.Robot, T_ee_cam, T_base_obj, points_obj, scene
     the first link not against the table)."""
     segs, body, T_cam = np_body_segments(robot, q, T_ee_cam)
     n = robot.n
-    r_all = np.broadcast_to(np.asarray(scene.link_radius_m, float), (n,))
+    r = scene.link_radius_m if scene.link_radius_m is not None else robot.link_radius_m
+    r_all = np.broadcast_to(np.asarray(0.045 if r is None else r, float), (n,))
     radius = r_all[body - 1]
     pts = np.asarray(points_obj, float) @ np.asarray(T_base_obj, float)[:3, :3].T + np.asarray(T_base_obj, float)[:3, 3]
     c = T_cam[:3, 3]
@@ -474,19 +507,27 @@ def np_workcell_margins(robot: jv.Robot, T_ee_cam, T_base_obj, points_obj, scene
             N = a.shape[0]
             occ = np.minimum(occ, ref_segment_segment(a, b, np.broadcast_to(e0, (N, 3)), np.broadcast_to(e1, (N, 3)),
                                                       samples)[1] - r)
+    clear = _np_least(segs[:, 0], segs[:, 1], scene, radius, samples)
+    table = np.minimum(segs[:, 0, 2], segs[:, 1, 2]) - float(scene.table_z) - radius
+    clear = np.where(body > 1, np.minimum(clear, table), clear)
+    # The camera body: a box behind the lens, its corners against the table.
     w, h, length = np.asarray(scene.camera_size_m, float)
-    cam_seg = np.array([[c, c - length * T_cam[:3, 2]]])
-    ends = np.concatenate([segs, cam_seg])
-    rad = np.concatenate([radius, [0.5 * np.hypot(w, h)]])
-    on_table = np.concatenate([body > 1, [True]])
-    clear = _np_least(ends[:, 0], ends[:, 1], scene, rad, samples)
-    table = np.minimum(ends[:, 0, 2], ends[:, 1, 2]) - float(scene.table_z) - rad
-    clear = np.where(on_table, np.minimum(clear, table), clear)
+    T_camera_box = T_cam @ np_trans(0.0, 0.0, -length / 2)
+    h_cam = np.array([w, h, length]) / 2
+    corners = ref_box_edges(T_camera_box, h_cam).reshape(-1, 3)
+    cam = corners[:, 2].min() - float(scene.table_z)
+    for T, hb in zip(np.asarray(scene.box_poses, float), np.asarray(scene.box_half_extents, float)):
+        cam = min(cam, ref_box_box(T_camera_box, h_cam, T, hb, samples))
+    for cen, r in zip(np.asarray(scene.sphere_centres, float), np.asarray(scene.sphere_radii, float)):
+        cam = min(cam, float(ref_box_sd(cen, T_camera_box, h_cam)) - r)
+    for e, r in zip(np.asarray(scene.capsule_ends, float), np.asarray(scene.capsule_radii, float)):
+        cam = min(cam, float(ref_segment_box(e[:1], e[1:], T_camera_box[None], h_cam[None], samples)[1][0]) - r)
     if scene.target_is_obstacle:
         lo, hi = np.asarray(points_obj, float).min(0), np.asarray(points_obj, float).max(0)
         T_box = np.asarray(T_base_obj, float) @ np_trans(*((lo + hi) / 2))
-        K = ends.shape[0]
-        tb = ref_segment_box(ends[:, 0], ends[:, 1], np.broadcast_to(T_box, (K, 4, 4)),
+        K = segs.shape[0]
+        tb = ref_segment_box(segs[:, 0], segs[:, 1], np.broadcast_to(T_box, (K, 4, 4)),
                              np.broadcast_to((hi - lo) / 2, (K, 3)), samples)[1]
-        clear = np.minimum(clear, tb - rad)
-    return float(occ.min()), float(clear.min() - float(scene.clearance_m))
+        clear = np.minimum(clear, tb - radius)
+        cam = min(cam, ref_box_box(T_camera_box, h_cam, T_box, (hi - lo) / 2, samples))
+    return float(occ.min()), float(min(clear.min(), cam) - float(scene.clearance_m))

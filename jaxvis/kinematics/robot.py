@@ -42,7 +42,7 @@ CONVENTIONS = ("standard", "modified", "chain")
 
 @partial(
     jax.tree_util.register_dataclass,
-    data_fields=["d", "a", "offset", "qlim", "qd_max", "qdd_max", "T_base", "T_tool", "p_joint"],
+    data_fields=["d", "a", "offset", "qlim", "qd_max", "qdd_max", "T_base", "T_tool", "p_joint", "link_radius_m"],
     meta_fields=["alpha", "name", "convention", "R_joint", "axis", "numeric_ik"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +55,11 @@ class Robot:
     (static tuple of n floats, rad). Chains: ``p_joint`` ``(n, 3)`` m, ``R_joint`` (static: n
     row-major 9-tuples) and ``axis`` (static: n unit 3-tuples); their ``d``, ``a`` are ``None``.
     Build with ``from_dh``, ``from_urdf``, ``from_chain`` or ``from_toolbox``.
+
+    ``link_radius_m`` ``(n,)`` m or ``None``: the radius of the capsules that stand for each
+    link's body (body ``k`` is the link joint ``k`` moves; ``jaxvis.scene.body``), from the
+    catalogue or set by the user; ``None``: ``scene.body.LINK_RADIUS_M`` on every link. A
+    ``Scene`` may override it.
 
     ``numeric_ik`` (static): ``None`` solves IK in closed form where the static structure has
     one and with the default ``jaxvis.kinematics.ik.NumericIK`` otherwise; a ``NumericIK``
@@ -77,6 +82,7 @@ class Robot:
     R_joint: tuple = ()
     axis: tuple = ()
     numeric_ik: NumericIK | None = None
+    link_radius_m: Array | None = None
 
     @property
     def n(self) -> int:
@@ -102,12 +108,14 @@ class Robot:
         name: str = "robot",
         dtype=None,
         convention: str = "standard",
+        link_radius_m=None,
     ) -> Robot:
         """Build a robot from a DH table, validating it at the host edge.
 
         ``convention``: ``"standard"`` or ``"modified"`` (Craig's; row i holds ``alpha_{i-1},
         a_{i-1}, d_i`` and the offset of ``theta_i``, see the module notes). ``qlim`` defaults to
-        ``[-pi, pi]`` per joint; ``qd_max``/``qdd_max`` to ``inf`` (no timing limit). Raises
+        ``[-pi, pi]`` per joint; ``qd_max``/``qdd_max`` to ``inf`` (no timing limit);
+        ``link_radius_m`` (one radius or one per joint, m) to ``None`` (class notes). Raises
         ``ValueError`` naming the field on bad input.
         """
         if convention not in ("standard", "modified"):
@@ -124,7 +132,7 @@ class Robot:
             alpha=tuple(float(x) for x in alpha_np),
             name=name,
             convention=convention,
-            **_common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr),
+            **_common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr, link_radius_m),
         )
 
     @staticmethod
@@ -139,6 +147,7 @@ class Robot:
         T_tool=None,
         name: str = "robot",
         dtype=None,
+        link_radius_m=None,
     ) -> Robot:
         """A general chain: ``T_joint`` ``(n, 4, 4)``, joint i's fixed origin in joint i-1's frame
         (the base frame for i = 0), and ``axis`` ``(n, 3)``, the unit axis it turns about, in its
@@ -166,12 +175,12 @@ class Robot:
             p_joint=arr(T_joint[:, :3, 3]),
             R_joint=tuple(tuple(_snap(x) for x in Tj[:3, :3].reshape(-1)) for Tj in T_joint),
             axis=tuple(tuple(_snap(x) for x in ax) for ax in axis),
-            **_common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr),
+            **_common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr, link_radius_m),
         )
 
     @staticmethod
     def from_urdf(source, base_link: str | None = None, tip_link: str | None = None, name: str | None = None,
-                  T_base=None, T_tool=None, qdd_max=None, dtype=None) -> Robot:
+                  T_base=None, T_tool=None, qdd_max=None, dtype=None, link_radius_m=None) -> Robot:
         """The serial chain between two links of a URDF (a path or the XML text).
 
         ``base_link`` defaults to the root link, ``tip_link`` to the end of the chain from it
@@ -186,7 +195,8 @@ class Robot:
         ch = urdf.read_chain(source, base_link, tip_link)
         T_tail = ch.T_tip if T_tool is None else ch.T_tip @ se3.check_transform("T_tool", T_tool)
         return Robot.from_chain(ch.T_joint, ch.axis, qlim=ch.qlim, qd_max=ch.qd_max, qdd_max=qdd_max,
-                                T_base=T_base, T_tool=T_tail, name=name or ch.name, dtype=dtype)
+                                T_base=T_base, T_tool=T_tail, name=name or ch.name, dtype=dtype,
+                                link_radius_m=link_radius_m)
 
     @staticmethod
     def from_toolbox(rtb_robot, dtype=None) -> Robot:
@@ -239,7 +249,7 @@ class Robot:
         chain = Robot.from_chain(np.stack(T_joint), np.tile([0.0, 0.0, 1.0], (n, 1)), qlim=np.asarray(self.qlim),
                                  qd_max=np.asarray(self.qd_max), qdd_max=np.asarray(self.qdd_max),
                                  T_base=np.asarray(self.T_base), T_tool=tail @ np.asarray(self.T_tool, float),
-                                 name=self.name, dtype=self.dtype)
+                                 name=self.name, dtype=self.dtype, link_radius_m=self.link_radius_m)
         return dataclasses.replace(chain, numeric_ik=self.numeric_ik)
 
     def as_dh(self, snap_rad: float = 1e-6, snap_m: float = 1e-7, flip: tuple = ()) -> Robot:
@@ -321,7 +331,7 @@ class Robot:
         dh = Robot.from_dh(d, a, alpha, offset=offset, qlim=np.asarray(chain.qlim),
                            qd_max=np.asarray(chain.qd_max), qdd_max=np.asarray(chain.qdd_max), T_base=T_base,
                            T_tool=np.linalg.inv(F_n) @ T_flange, name=self.name, dtype=self.dtype)
-        return dataclasses.replace(dh, numeric_ik=self.numeric_ik)
+        return dataclasses.replace(dh, numeric_ik=self.numeric_ik, link_radius_m=self.link_radius_m)
 
     def astype(self, dtype) -> Robot:
         """The same robot with every traced leaf cast to ``dtype``."""
@@ -341,7 +351,7 @@ def _np_rot(k, angle: float) -> np.ndarray:
     return T
 
 
-def _common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr) -> dict:
+def _common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr, link_radius_m=None) -> dict:
     """The fields every convention shares, validated (``ValueError`` naming the field)."""
     if qlim is None:
         qlim = np.tile([-np.pi, np.pi], (n, 1))
@@ -360,8 +370,13 @@ def _common(n, offset, qlim, qd_max, qdd_max, T_base, T_tool, arr) -> dict:
     qdd_max = np.full(n, np.inf) if qdd_max is None else _positive("qdd_max", qdd_max, n)
     T_base = np.eye(4) if T_base is None else se3.check_transform("T_base", T_base)
     T_tool = np.eye(4) if T_tool is None else se3.check_transform("T_tool", T_tool)
+    if link_radius_m is not None:
+        r = np.asarray(link_radius_m, dtype=float).reshape(-1)
+        if r.shape not in ((1,), (n,)) or not (np.all(np.isfinite(r)) and np.all(r >= 0)):
+            raise ValueError(f"link_radius_m: need one radius or {n} (one per joint), finite and >= 0 m, got {link_radius_m!r}")
+        link_radius_m = arr(np.broadcast_to(r, (n,)))
     return dict(offset=arr(offset), qlim=arr(qlim), qd_max=arr(qd_max), qdd_max=arr(qdd_max),
-                T_base=arr(T_base), T_tool=arr(T_tool))
+                T_base=arr(T_base), T_tool=arr(T_tool), link_radius_m=link_radius_m)
 
 
 def _snap(x: float) -> float:

@@ -4,6 +4,14 @@ The CRS A465 and the Puma 560 are 6R with a spherical wrist, the Universal Robot
 have three parallel axes instead, and the Franka Panda has 7 joints (modified DH): ``jaxvis.ik``
 solves each in closed form (the Panda's with joint 7 swept over a grid, ``ik_free_q7``), and
 ``jaxvis.ik_solver`` names the solver an arm gets.
+
+Body radii (``Robot.link_radius_m``, m, body ``k`` the link joint ``k`` moves): the workcell
+checks each link as a capsule of that radius around its DH legs (``jaxvis.scene.body``). No maker
+publishes such numbers, so every radius here is an *estimate*, rounded up to err on the safe
+side: from the collision models commonly fitted to the arm where there are some (the spheres of
+5.5 to 6 cm on the Panda's links, the UR5e's 15.2 cm base cylinder and 6 cm shoulder spheres),
+from the arm's outline otherwise. A tighter number for your arm is a ``link_radius_m=``
+override away (here or in ``jaxvis.Scene``).
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ def crs_a465(name: str = "CRS-A465", **overrides) -> Robot:
     Source: public reconstructions of the arm (the ReaK library's CRS A465 model and the
     robot kinematics catalogue) agree on all of these numbers. No manufacturer manual was
     available to us, so treat them as a well-corroborated reconstruction, not as a datasheet.
+    Body radii: 4.5 cm on every link, an estimate (its forearm is about 9 cm across).
     ``overrides`` replace any ``Robot.from_dh`` argument (e.g. ``T_tool``).
     """
     args = dict(
@@ -40,6 +49,7 @@ def crs_a465(name: str = "CRS-A465", **overrides) -> Robot:
         qd_max=np.array([180, 180, 180, 171, 173, 171]) * _DEG,
         qdd_max=np.array([720, 720, 720, 1430, 1430, 1430]) * _DEG,
         name=name,
+        link_radius_m=np.full(6, 0.045),
     )
     args.update(overrides)
     return Robot.from_dh(**args)
@@ -54,7 +64,9 @@ def puma560(name: str = "Puma 560", **overrides) -> Robot:
     cross-check our FK and IK against it.
 
     The toolbox gives no speed or acceleration limits; the ones here are *assumed* round
-    numbers (180 deg/s and 720 deg/s^2 on every joint), only so that timing works.
+    numbers (180 deg/s and 720 deg/s^2 on every joint), only so that timing works. Body radii
+    (estimates, from the arm's outline): 9 cm for the trunk and the shoulder, 7 cm for the
+    upper arm, 5 cm for the forearm, 4.5 and 4 cm for the wrist.
     """
     args = dict(
         d=[0.67183, 0.0, 0.15005, 0.4318, 0.0, 0.0],
@@ -68,6 +80,7 @@ def puma560(name: str = "Puma 560", **overrides) -> Robot:
         qd_max=np.full(6, 180.0) * _DEG,
         qdd_max=np.full(6, 720.0) * _DEG,
         name=name,
+        link_radius_m=[0.09, 0.07, 0.05, 0.045, 0.04, 0.04],
     )
     args.update(overrides)
     return Robot.from_dh(**args)
@@ -93,6 +106,16 @@ _UR_SPEED_DEG = {
     "UR10e": (120, 120, 180, 180, 180, 180),
     "UR16e": (120, 120, 180, 180, 180, 180),
 }
+# Body radii (m, base to wrist 3; estimates, module notes): the base and shoulder housing, the
+# upper arm, the forearm, and the three wrist joints. The UR5e's follow its 15.2 cm base and the
+# 12 cm shoulder spheres of common collision models, rounded up; the others scale with the
+# arm's joint sizes.
+_UR_RADIUS_M = {
+    "UR3e": (0.065, 0.055, 0.05, 0.045, 0.045, 0.045),
+    "UR5e": (0.08, 0.065, 0.06, 0.05, 0.05, 0.05),
+    "UR10e": (0.095, 0.08, 0.065, 0.06, 0.06, 0.06),
+    "UR16e": (0.095, 0.08, 0.065, 0.06, 0.06, 0.06),
+}
 #: Universal Robots publish no joint acceleration limits; this *assumed* round number (deg/s^2,
 #: every joint) only lets timing work, like the Puma's.
 UR_ASSUMED_ACCEL_DEG = 720.0
@@ -108,6 +131,7 @@ def _ur(model: str, name: str | None, overrides: dict) -> Robot:
         qd_max=np.array(_UR_SPEED_DEG[model], float) * _DEG,
         qdd_max=np.full(6, UR_ASSUMED_ACCEL_DEG) * _DEG,
         name=name or model,
+        link_radius_m=_UR_RADIUS_M[model],
     )
     args.update(overrides)
     return Robot.from_dh(**args)
@@ -154,6 +178,7 @@ def panda(name: str = "Panda", **overrides) -> Robot:
 
     Source: Franka Emika, "Robot and interface specifications" (the FCI documentation's
     kinematics and limits tables). At ``q = 0`` the flange is at (0.088, 0, 0.926) m.
+    Body radii (estimates, module notes): 6.5 cm for links 1 to 4, 6 cm for 5 to 7.
     """
     args = dict(
         d=[0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0],
@@ -166,6 +191,7 @@ def panda(name: str = "Panda", **overrides) -> Robot:
         T_tool=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.107], [0, 0, 0, 1.0]]),
         name=name,
         convention="modified",
+        link_radius_m=[0.065, 0.065, 0.065, 0.065, 0.06, 0.06, 0.06],
     )
     args.update(overrides)
     return Robot.from_dh(**args)

@@ -205,11 +205,11 @@ def check_scene(robot: Robot, scene) -> None:
     if not isinstance(scene, Scene):
         raise ValueError(f"scenario.scene: need a jaxvis.Scene (Scene.create) or None, got {type(scene).__name__}")
     batch = np.ndim(scene.table_z)  # the leading axes of a batch of scenes
-    r = np.asarray(scene.link_radius_m)
+    r = np.asarray(0.0 if scene.link_radius_m is None else scene.link_radius_m)
     if r.ndim > batch and r.shape[-1] != robot.n:
         raise ValueError(f"scenario.scene.link_radius_m: need one radius or {robot.n} (one per joint), got shape {r.shape}")
     for name in ("box_poses", "sphere_centres", "capsule_ends", "table_z", "link_radius_m", "camera_size_m", "clearance_m"):
-        x = np.asarray(getattr(scene, name), float)
+        x = np.asarray(0.0 if getattr(scene, name) is None else getattr(scene, name), float)
         if np.isnan(x).any() or (name != "table_z" and not np.isfinite(x).all()):
             raise ValueError(f"scenario.scene.{name}: has non-finite values")
 

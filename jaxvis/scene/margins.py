@@ -8,10 +8,11 @@ of ``vision.visibility``) and the arm's segments (``scene.body``); then
   sight segment (the camera centre to the point, ``SIGHT_TRIM_M`` short of both, so that the
   surfaces they sit on do not count) and every obstacle, and with ``Scene.self_occlusion`` every
   link but the last (which carries the camera's mount) as its capsule;
-* the **clearance margin** (m) is the least, over the arm's capsules and the camera body, of the
-  distance to the obstacles and to the table top (and to the box around the target's points,
-  with ``Scene.target_is_obstacle``), minus the radius and ``Scene.clearance_m``. The first
-  link is not checked against the table: it stands on the arm's mount.
+* the **clearance margin** (m) is the least, over the arm's capsules and the camera body (a box,
+  ``scene.body.camera_box``), of the margin to the obstacles and to the table top (and to the
+  box around the target's points, with ``Scene.target_is_obstacle``), a capsule's less its
+  radius, minus ``Scene.clearance_m``. The first link is not checked against the table: it
+  stands on the arm's mount.
 
 Both are signed like the pixel margin (``>= 0``: clear) and differentiable (the exact distances
 of ``scene.geometry``). A configuration is *feasible* when all three are ``>= 0``. Where one
@@ -37,8 +38,8 @@ from jaxvis._xla import keeper, materialize, safe_sqrt
 from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot
 from jaxvis.scene import geometry
-from jaxvis.scene.body import arm_segments, camera_axis
-from jaxvis.scene.scene import Scene, segment_margins3
+from jaxvis.scene.body import arm_segments, camera_axis, camera_box, link_radii
+from jaxvis.scene.scene import Scene, box_margins3, segment_margins3
 from jaxvis.vision import visibility
 from jaxvis.vision.camera import Camera, point_margin
 
@@ -142,9 +143,8 @@ def _col(u):
     return tuple(c[:, None] for c in u)
 
 
-def _radii(scene: Scene, bodies: list) -> Array:
-    r = jnp.asarray(scene.link_radius_m)
-    return jnp.broadcast_to(r, (len(bodies),)) if r.ndim == 0 else r[jnp.asarray(bodies) - 1]
+def _radii(robot: Robot, scene: Scene, bodies: list) -> Array:
+    return link_radii(robot, scene.link_radius_m)[jnp.asarray(bodies) - 1]
 
 
 def _first_min(x: Array) -> tuple[Array, Array]:
@@ -153,10 +153,11 @@ def _first_min(x: Array) -> tuple[Array, Array]:
 
 class BodyMargins(NamedTuple):
     """The workcell's margins at one configuration, per element: ``occlusion_m`` ``(N,)`` each
-    target point's sight line, ``clearance_m`` ``(C,)`` each body capsule's (the clearance
-    already taken off), the capsules' axes ``a``, ``b`` ``(C, 3)`` (link-0 frame, m) and
-    ``radius_m`` ``(C,)``: the arm's segments in ``scene.body.arm_segments``' order, then the
-    camera body. What ``margins_at`` reduces, and what a figure colours."""
+    target point's sight line, ``clearance_m`` ``(C,)`` each body element's (the clearance
+    already taken off), their axes ``a``, ``b`` ``(C, 3)`` (link-0 frame, m) and ``radius_m``
+    ``(C,)``: the arm's capsules in ``scene.body.arm_segments``' order, then the camera body
+    (its box's axis, from the optical centre back, and the half-diagonal across it, for
+    drawing). What ``margins_at`` reduces, and what a figure colours."""
 
     occlusion_m: Array
     clearance_m: Array
@@ -186,28 +187,39 @@ def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
     if scene.self_occlusion:
         blockers = [s for s in segs if s.body < robot.n]
         ba, bb = _columns([s.a for s in blockers]), _columns([s.b for s in blockers])
-        br = _radii(scene, [s.body for s in blockers])
+        br = _radii(robot, scene, [s.body for s in blockers])
         by_link = geometry.segment_distance3(_col(sa), _col(sb), ba, bb) - br
         occ = jnp.minimum(occ, jnp.min(by_link, axis=1))
 
-    # The body's capsules (K + 1): the links, the mount, then the camera body.
-    w, h, length = scene.camera_size_m[0], scene.camera_size_m[1], scene.camera_size_m[2]
-    cam_a, cam_b = camera_axis(T_0_cam, length)
-    ca = _columns([s.a for s in segs] + [cam_a])
-    cb = _columns([s.b for s in segs] + [cam_b])
-    radius = jnp.concatenate([_radii(scene, [s.body for s in segs]), (0.5 * safe_sqrt(w * w + h * h))[None]])
+    # The body's capsules (K): the links and the mount.
+    ca = _columns([s.a for s in segs])
+    cb = _columns([s.b for s in segs])
+    radius = _radii(robot, scene, [s.body for s in segs])
     dist = segment_margins3(scene, ca, cb)
     nrm = view.table_normal
     height = jnp.minimum(geometry.dot3(ca, nrm), geometry.dot3(cb, nrm)) + view.table_offset
-    on_table = jnp.asarray([s.body > 1 for s in segs] + [True])  # the first link stands on the mount
-    dist = jnp.where(on_table, jnp.minimum(dist, height), dist)
+    on_table = jnp.asarray([s.body > 1 for s in segs])  # the first link stands on the mount
+    dist = jnp.where(on_table, jnp.minimum(dist, height), dist) - radius
+    # The camera body, a box: its lowest corner above the table, its margins to the obstacles.
+    R, t, h = camera_box(T_0_cam, scene.camera_size_m)
+    axes = [(R[i], R[3 + i], R[6 + i]) for i in range(3)]
+    low = geometry.dot3(t, nrm) + view.table_offset - sum(h[i] * jnp.abs(geometry.dot3(axes[i], nrm)) for i in range(3))
+    target = None
     if scene.target_is_obstacle:
         P = view.target_pose
-        R = tuple(P[i, j] for i in range(3) for j in range(3))
-        t = (P[0, 3], P[1, 3], P[2, 3])
-        hb = (view.target_half[0], view.target_half[1], view.target_half[2])
-        dist = jnp.minimum(dist, geometry.segment_box_margin3(ca, cb, R, t, hb))
-    return occ, dist - radius - scene.clearance_m, ca, cb, radius
+        Rt_ = tuple(P[i, j] for i in range(3) for j in range(3))
+        tt = (P[0, 3], P[1, 3], P[2, 3])
+        ht = (view.target_half[0], view.target_half[1], view.target_half[2])
+        dist = jnp.minimum(dist, geometry.segment_box_margin3(ca, cb, Rt_, tt, ht) - radius)
+        target = tuple(tuple(x[None] for x in u) for u in (Rt_, tt, ht))
+    cam = jnp.minimum(box_margins3(scene, R, t, h, target), low)
+    cam_a, cam_b = camera_axis(T_0_cam, scene.camera_size_m[2])
+    ends = tuple(tuple(jnp.concatenate([u[i], jnp.reshape(v[i], (1,))]) for i in range(3))
+                 for u, v in ((ca, cam_a), (cb, cam_b)))
+    # The camera's "radius" is its box's half-diagonal across the axis: what a figure draws.
+    cam_r = 0.5 * safe_sqrt(scene.camera_size_m[0] ** 2 + scene.camera_size_m[1] ** 2)
+    clearance = jnp.concatenate([dist, cam[None]]) - scene.clearance_m
+    return occ, clearance, ends[0], ends[1], jnp.concatenate([radius, cam_r[None]])
 
 
 def body_margins(robot: Robot, view: View, q: Array) -> BodyMargins:

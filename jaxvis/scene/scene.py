@@ -19,7 +19,7 @@ import numpy as np
 from jaxvis._types import Array
 from jaxvis.kinematics.se3 import check_transform
 from jaxvis.scene import geometry
-from jaxvis.scene.body import CAMERA_SIZE_M, LINK_RADIUS_M
+from jaxvis.scene.body import CAMERA_SIZE_M
 
 #: Margin (m) reported where a scene has nothing to be near: larger than any cell.
 FAR_M = 1e3
@@ -39,10 +39,10 @@ class Scene:
     table top at height ``table_z`` (``()``; ``-inf``: no table), everything below it solid.
 
     The arm's body (``scene.body``): ``link_radius_m`` ``()`` or ``(n,)`` the capsule radius of
-    every link or of each (body k is the link joint k moves), ``camera_size_m`` ``(3,)`` the
-    camera body (width, height, length behind the optical centre), checked as the capsule that
-    encloses it; ``clearance_m`` ``()`` the least distance the body must keep from the obstacles
-    and the table. Static: ``self_occlusion`` (the arm's links, all but the last with the camera's
+    every link or of each (body k is the link joint k moves), ``None`` for the arm's own
+    (``Robot.link_radius_m``, the catalogue's), ``camera_size_m`` ``(3,)`` the
+    camera body, a box (width, height, length behind the optical centre); ``clearance_m``
+    ``()`` the least distance the body must keep from the obstacles and the table. Static: ``self_occlusion`` (the arm's links, all but the last with the camera's
     mount, also block sight lines) and ``target_is_obstacle`` (the body must keep clear of the
     box around the target's points too)."""
 
@@ -53,7 +53,7 @@ class Scene:
     capsule_ends: Array
     capsule_radii: Array
     table_z: Array
-    link_radius_m: Array = LINK_RADIUS_M
+    link_radius_m: Array | None = None
     camera_size_m: Array = CAMERA_SIZE_M
     clearance_m: Array = 0.0
     self_occlusion: bool = True
@@ -61,7 +61,7 @@ class Scene:
 
     @staticmethod
     def create(boxes=(), spheres=(), capsules=(), table_z=None, dtype=None, *,
-               link_radius_m=LINK_RADIUS_M, camera_size_m=CAMERA_SIZE_M, clearance_m=0.0,
+               link_radius_m=None, camera_size_m=CAMERA_SIZE_M, clearance_m=0.0,
                self_occlusion: bool = True, target_is_obstacle: bool = True) -> Scene:
         """``boxes``: ``(T_base_box (4, 4), size (3,) m)`` pairs (full edge lengths);
         ``spheres``: ``(centre (3,), radius)``; ``capsules``: ``(end0 (3,), end1 (3,), radius)``;
@@ -103,8 +103,8 @@ class Scene:
         if table_z is not None and not np.isfinite(float(table_z)):
             raise ValueError(f"scene.table_z: need a finite height (m) or None, got {table_z!r}")
 
-        radius = np.asarray(link_radius_m, float)
-        if radius.ndim > 1 or not (np.all(np.isfinite(radius)) and np.all(radius >= 0)):
+        radius = None if link_radius_m is None else np.asarray(link_radius_m, float)
+        if radius is not None and (radius.ndim > 1 or not (np.all(np.isfinite(radius)) and np.all(radius >= 0))):
             raise ValueError(f"scene.link_radius_m: need one radius or one per joint, finite and >= 0 m, got {link_radius_m!r}")
         size = np.asarray(camera_size_m, float)
         if size.shape != (3,) or not (np.all(np.isfinite(size)) and np.all(size >= 0)):
@@ -122,7 +122,7 @@ class Scene:
                      sphere_centres=arr(centres, (-1, 3)), sphere_radii=arr(radii, (-1,)),
                      capsule_ends=arr(ends, (-1, 2, 3)), capsule_radii=arr(c_radii, (-1,)),
                      table_z=jnp.asarray(-np.inf if table_z is None else float(table_z), dt),
-                     link_radius_m=jnp.asarray(radius, dt), camera_size_m=jnp.asarray(size, dt),
+                     link_radius_m=None if radius is None else jnp.asarray(radius, dt), camera_size_m=jnp.asarray(size, dt),
                      clearance_m=jnp.asarray(float(clearance_m), dt), self_occlusion=self_occlusion,
                      target_is_obstacle=target_is_obstacle)
 
@@ -164,6 +164,28 @@ def segment_margins3(scene: Scene, a, b) -> Array:
     if scene.capsule_ends.shape[0]:
         e0, e1 = (tuple(scene.capsule_ends[:, k, i] for i in range(3)) for k in (0, 1))
         out = jnp.minimum(out, jnp.min(geometry.segment_distance3(a, b, e0, e1) - scene.capsule_radii, axis=-1))
+    return out
+
+
+def box_margins3(scene: Scene, R, t, h, more_boxes=None) -> Array:
+    """Least signed margin (m) between a box (``geometry.box_frame3``'s rotation ``R``, centre
+    ``t`` and half-extents ``h``: triples of arrays of one shape) and the obstacles, of that
+    shape (the table not included); ``FAR_M`` for none. ``more_boxes``: boxes besides the
+    scene's, as ``box_triples``' ``(R, t, h)`` of ``(M,)`` arrays, measured in the same kernel
+    (one copy of it in the program)."""
+    R, t, h = (tuple(jnp.asarray(c)[..., None] for c in u) for u in (R, t, h))
+    out = jnp.full(jnp.shape(t[0])[:-1], FAR_M, jnp.result_type(t[0], h[0], 0.0))
+    boxes = box_triples(scene)
+    if more_boxes is not None:
+        boxes = tuple(tuple(jnp.concatenate([a, jnp.asarray(b)]) for a, b in zip(u, v)) for u, v in zip(boxes, more_boxes))
+    if boxes[1][0].shape[0]:
+        out = jnp.minimum(out, jnp.min(geometry.box_box_margin3(R, t, h, *boxes), axis=-1))
+    if scene.sphere_centres.shape[0]:
+        c = tuple(scene.sphere_centres[:, i] for i in range(3))
+        out = jnp.minimum(out, jnp.min(geometry.box_signed_distance3(c, R, t, h) - scene.sphere_radii, axis=-1))
+    if scene.capsule_ends.shape[0]:
+        e0, e1 = (tuple(scene.capsule_ends[:, k, i] for i in range(3)) for k in (0, 1))
+        out = jnp.minimum(out, jnp.min(geometry.segment_box_margin3(e0, e1, R, t, h) - scene.capsule_radii, axis=-1))
     return out
 
 

@@ -9,7 +9,7 @@ around each task's target.
     distance_m = [0.18, 0.40]          # horizontal distance of a box's centre from the target's centre
     footprint_m = [0.04, 0.12]         # each side of a box's footprint
     height_m = [0.05, 0.35]            # a box's height (it stands on the table)
-    link_radius_m = 0.045              # the arm's body (jaxvis.Scene): one radius, or one per joint
+    link_radius_m = "arm"              # the arm's body (jaxvis.Scene): "arm" (the catalogue's), one radius, or one per joint
     camera_size_m = [0.06, 0.06, 0.10]
     clearance_m = 0.0
     self_occlusion = true
@@ -39,7 +39,7 @@ import numpy as np
 from jaxvis.batch.pool import built_once
 from jaxvis.kinematics.robot import Robot
 from jaxvis.planning.problem import Scenario
-from jaxvis.scene.body import CAMERA_SIZE_M, LINK_RADIUS_M
+from jaxvis.scene.body import CAMERA_SIZE_M
 from jaxvis.scene.scene import Scene
 
 #: Mixed into every task's seed: the clutter's stream is not the scenario generator's.
@@ -53,7 +53,7 @@ DEFAULTS = {
     "distance_m": [0.18, 0.40],
     "footprint_m": [0.04, 0.12],
     "height_m": [0.05, 0.35],
-    "link_radius_m": LINK_RADIUS_M,
+    "link_radius_m": "arm",
     "camera_size_m": list(CAMERA_SIZE_M),
     "clearance_m": 0.0,
     "self_occlusion": True,
@@ -85,10 +85,10 @@ def check_options(o: dict) -> dict:
             raise ValueError(f"{name}: need true or false, got {out[name]!r}")
     # The body's fields (pure Python: a study file is checked before JAX starts).
     r = out["link_radius_m"]
-    radii = r if isinstance(r, list) else [r]
+    radii = r if isinstance(r, list) else [0.0 if r == "arm" else r]
     if not radii or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
                             for x in radii):
-        raise ValueError(f"link_radius_m: need one radius or one per joint, finite and >= 0 m, got {r!r}")
+        raise ValueError(f"link_radius_m: need \"arm\", one radius or one per joint, finite and >= 0 m, got {r!r}")
     size = out["camera_size_m"]
     if (not isinstance(size, list) or len(size) != 3
             or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in size)):
@@ -144,8 +144,9 @@ def scenes(robot: Robot, scenarios: Scenario, ids, seed: int, options: dict) -> 
         half[t] = np.stack([0.5 * sides[:, 0], 0.5 * sides[:, 1], 0.5 * height], axis=1)
     dt = robot.dtype
     arr = lambda x: jnp.asarray(np.asarray(x, dt))  # noqa: E731
-    body = Scene.create(link_radius_m=o["link_radius_m"], camera_size_m=o["camera_size_m"], clearance_m=o["clearance_m"])
-    rep = lambda x: arr(np.broadcast_to(np.asarray(x), (n,) + np.shape(x)))  # noqa: E731
+    radius = None if o["link_radius_m"] == "arm" else o["link_radius_m"]
+    body = Scene.create(link_radius_m=radius, camera_size_m=o["camera_size_m"], clearance_m=o["clearance_m"])
+    rep = lambda x: None if x is None else arr(np.broadcast_to(np.asarray(x), (n,) + np.shape(x)))  # noqa: E731
     return Scene(box_poses=arr(poses), box_half_extents=arr(half), sphere_centres=arr(np.zeros((n, 0, 3))),
                  sphere_radii=arr(np.zeros((n, 0))), capsule_ends=arr(np.zeros((n, 0, 2, 3))),
                  capsule_radii=arr(np.zeros((n, 0))), table_z=arr(table), link_radius_m=rep(body.link_radius_m),

@@ -150,7 +150,7 @@ def test_jacobian_dtype_follows_input(crs, rng):
 
 def test_robot_pytree_structure(crs):
     leaves, treedef = jax.tree_util.tree_flatten(crs)
-    assert len(leaves) == 8  # d, a, offset, qlim, qd_max, qdd_max, T_base, T_tool
+    assert len(leaves) == 9  # d, a, offset, qlim, qd_max, qdd_max, T_base, T_tool, link_radius_m
     assert crs.n == 6
     assert isinstance(crs.alpha, tuple) and all(isinstance(x, float) for x in crs.alpha)
     rebuilt = jax.tree_util.tree_unflatten(treedef, leaves)
@@ -174,6 +174,25 @@ def test_catalogue_numbers(crs, puma):
     np.testing.assert_allclose(np.asarray(puma.qlim)[:, 1], np.array([160, 225, 45, 170, 100, 266]) * deg)
     np.testing.assert_allclose(np.asarray(crs.alpha), np.array([90, 0, 90, -90, 90, 0]) * deg)
     np.testing.assert_allclose(np.asarray(puma.alpha), np.array([90, 0, -90, 90, -90, 0]) * deg)
+
+
+@pytest.mark.parametrize("make", [jv.robots.crs_a465, jv.robots.puma560, jv.robots.ur3e, jv.robots.ur5e,
+                                  jv.robots.ur10e, jv.robots.ur16e, jv.robots.panda])
+def test_catalogue_arms_carry_body_radii_that_conversions_keep(make):
+    robot = make()
+    r = np.asarray(robot.link_radius_m)
+    assert r.shape == (robot.n,) and np.all((r >= 0.03) & (r <= 0.1)), r
+    np.testing.assert_array_equal(np.asarray(robot.as_chain().link_radius_m), r)
+    np.testing.assert_array_equal(np.asarray(robot.as_chain().as_dh().link_radius_m), r)
+
+
+def test_from_dh_body_radii_default_broadcast_and_refusals():
+    args = dict(d=[0.1, 0.2], a=[0.3, 0.4], alpha=[0.0, np.pi / 2])
+    assert jv.Robot.from_dh(**args).link_radius_m is None
+    np.testing.assert_array_equal(np.asarray(jv.Robot.from_dh(**args, link_radius_m=0.05).link_radius_m), [0.05, 0.05])
+    for bad in ([0.1, 0.1, 0.1], -0.01, [0.05, np.nan]):
+        with pytest.raises(ValueError, match=r"^link_radius_m: need one radius or 2"):
+            jv.Robot.from_dh(**args, link_radius_m=bad)
 
 
 def test_from_dh_defaults():

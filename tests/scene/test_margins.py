@@ -39,7 +39,7 @@ def _world(sc, robot):
     return np.asarray(sc.points_obj) @ T[:3, :3].T + T[:3, 3]
 
 
-@pytest.mark.parametrize("arm", ["crs_a465", "puma560", "panda", "chain"])
+@pytest.mark.parametrize("arm", ["crs_a465", "puma560", "panda", "chain", "ur5e"])
 def test_margins_match_the_numpy_reference(arm):
     rng = np.random.default_rng(7)
     _, cam, sc = overhead_task(*DIRECT_CASE)
@@ -54,7 +54,8 @@ def test_margins_match_the_numpy_reference(arm):
     scene = jv.Scene.create(
         boxes=[(_pose(P_OBJ + [0.1, 0.15, 0.3], 0.4), (0.12, 0.05, 0.2)), (_pose([0.2, -0.3, 0.5]), (0.3, 0.1, 0.1))],
         spheres=[([0.3, 0.2, 0.6], 0.08)], capsules=[([0.0, 0.4, 0.2], [0.4, 0.4, 0.9], 0.05)], table_z=-0.12,
-        link_radius_m=np.linspace(0.06, 0.035, robot.n), clearance_m=0.01)
+        # the UR5e with its own radii (the catalogue's, Scene's default)
+        link_radius_m=None if arm == "ur5e" else np.linspace(0.06, 0.035, robot.n), clearance_m=0.01)
     view = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene)
     f = _margins_fn(robot, cam)
     got, ref = [], []
@@ -66,6 +67,43 @@ def test_margins_match_the_numpy_reference(arm):
     got, ref = np.asarray(got), np.asarray(ref)
     np.testing.assert_allclose(got, ref, atol=1e-9)
     assert (got < 0).any() and (got > 0).any()  # the cases reach both signs
+
+
+def test_the_camera_body_is_the_box_behind_the_lens():
+    """The camera straight down over the target (``overhead_task``'s start): its box's lowest
+    face is the lens's plane, so 2 cm above a table top, or above a box's top face, its
+    clearance is 2 cm exactly (the capsule around the box, 4.2 cm in radius, would collide)."""
+    robot, _, sc = overhead_task(*DIRECT_CASE)
+    T_base_obj = np.asarray(sc.T_base_obj(robot))
+    q = jnp.asarray(sc.q_initial)
+    T_cam = np.asarray(jv.fk(robot, q)) @ np.asarray(sc.T_ee_cam)
+    np.testing.assert_allclose(T_cam[:3, 2], [0.0, 0.0, -1.0], atol=1e-9)  # looking straight down
+    lens_z = T_cam[2, 3]
+    top = _pose([T_cam[0, 3] + 0.01, T_cam[1, 3] - 0.02, lens_z - 0.02 - 0.05])  # a 10 cm box below the lens
+    for scene in (jv.Scene.create(table_z=lens_z - 0.02, target_is_obstacle=False),
+                  jv.Scene.create(boxes=[(top, (0.3, 0.3, 0.1))], target_is_obstacle=False)):
+        view = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene)
+        bm = jax.jit(lambda v, q: cell.body_margins(robot, v, q))(view, q)
+        np.testing.assert_allclose(float(bm.clearance_m[-1]), 0.02, atol=1e-9)
+        assert 0.02 - float(bm.radius_m[-1]) < 0
+
+
+def test_a_scene_without_radii_takes_the_arms_own():
+    """``Scene.create()`` leaves the radii to the robot (the catalogue's, per link); a scene's
+    own value wins; a robot without any gets ``LINK_RADIUS_M``."""
+    _, _, sc = overhead_task(*DIRECT_CASE)
+    T_base_obj = np.asarray(sc.T_base_obj(jv.robots.crs_a465()))
+    q = jnp.zeros(6)
+    ur = jv.robots.ur5e()
+    bare = dataclasses.replace(ur, link_radius_m=None)
+    for robot, scene, want in ((ur, jv.Scene.create(), np.asarray(ur.link_radius_m)),
+                               (ur, jv.Scene.create(link_radius_m=0.03), np.full(6, 0.03)),
+                               (bare, jv.Scene.create(), np.full(6, jv.scene.body.LINK_RADIUS_M))):
+        view = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene)
+        bm = cell.body_margins(robot, view, q)
+        # the standard table's two legs per link, then the flange leg and the mount (body 6)
+        bodies = [k for k in range(1, 7) for _ in range(2)] + [6, 6]
+        np.testing.assert_array_equal(np.asarray(bm.radius_m[:-1]), want[np.asarray(bodies) - 1])
 
 
 def test_self_occlusion_by_the_upper_arm():
