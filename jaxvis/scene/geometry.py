@@ -502,8 +502,8 @@ def box_box_margin3(Ra, ta, ha, Rb, tb, hb) -> Array:
     Apart, the closest pair of points can be taken on an edge of ``a`` or at a vertex of ``b``
     (two faces' interiors are closest only when parallel, and then an edge or a vertex is as
     close), so the distance is the least of ``a``'s 12 edges' distances to ``b`` (the outside
-    search of ``segment_box_margin``) and ``b``'s 8 vertices' to ``a``: exact, about a third of
-    the cost of the 24 edge-box margins. Whether they are apart, and the penetration depth where
+    search of ``segment_box_margin``) and ``b``'s 8 vertices' to ``a``: exact, at 6.5k flops a
+    pair (XLA's count) against 23k for the 24 edge-box margins. Whether they are apart, and the penetration depth where
     not, come from the separating-axis test, which is exact for both (``_box_sat``).
     """
     dtype = _dtype3(Ra, ta, ha, Rb, tb, hb)
