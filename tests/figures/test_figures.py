@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-from helpers import np_body_segments, np_dh_frames  # noqa: E402
+from helpers import np_body_segments, np_dh_frames, np_fk, np_trans, ref_box_edges  # noqa: E402
 from PIL import Image  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
@@ -295,10 +295,16 @@ def test_the_workcell_blocks_sight_lines_and_touches_links(paper, cell):
         np.testing.assert_allclose(tr.body[f, :-1], ends, atol=1e-9)
         np.testing.assert_allclose(tr.body[f, -1, 0], T_cam[:3, 3], atol=1e-9)
     # Against the table: the first link stands on the mount; the shoulder's capsule (radius
-    # 4.5 cm, 3 cm above the table top) touches it in every frame.
+    # 4.5 cm, 3 cm above the table top) touches it in every frame; the camera's box is no
+    # farther from it than its lowest corner.
     on_table = np.concatenate([body > 1, [True]])
     low = tr.body[..., 2].min(-1) - tr.body_radius_m - 0.3
-    assert (tr.clearance_m[:, on_table] <= low[:, on_table] + 1e-9).all()
+    assert (tr.clearance_m[:, :-1][:, on_table[:-1]] <= low[:, :-1][:, on_table[:-1]] + 1e-9).all()
+    w, h, length = np.asarray(scene.camera_size_m, float)
+    for f in range(tr.frames):
+        T_cam = np_fk(robot, tr.q[f]) @ np.asarray(sc.T_ee_cam, float) @ np_trans(0.0, 0.0, -length / 2)
+        corners = ref_box_edges(T_cam, (w / 2, h / 2, length / 2)).reshape(-1, 3)
+        assert tr.clearance_m[f, -1] <= corners[:, 2].min() - 0.3 + 1e-9
     assert tr.colliding[:, np.nonzero(body == 2)[0][0]].all() and not tr.colliding[:, ~on_table].any()
     fig, (ax3, axi) = figures.plan_figure(robot, cam, sc, plan, cfg, trajectory_=tr)
     labels = [ln.get_label() for ln in axi.get_lines()] + [ln.get_label() for ln in ax3.get_lines()]
