@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxvis._types import Array
-from jaxvis._xla import safe_sqrt
+from jaxvis._xla import materialize, safe_sqrt
 
 __all__ = [
     "box_box_margin",
@@ -526,10 +526,12 @@ def box_box_margin3(Ra, ta, ha, Rb, tb, hb) -> Array:
     d = tuple(_sum([run[i] * e[i][m][..., None] for i in range(3)]) for m in range(3))
     hb_ = tuple(jnp.asarray(x)[..., None] for x in hb)
     t = _outside_t(_nograd(p), _nograd(d), _nograd(hb_), eps)
-    edges = jnp.min(_box_outside_sq(_along(p, d, t), hb_), axis=-1)
+    # Each search materialized before its min: with the min fused into it, XLA copied the edge
+    # search once per obstacle past four boxes (23k flops a pair instead of 6.4k; rule 3).
+    edges = jnp.min(materialize(_box_outside_sq(_along(p, d, t), hb_)), axis=-1)
     # b's 8 vertices in a's frame: tA + sum_j +-hb_j B_j seen from a.
     f = [tuple(hb[j] * c[i][j] for i in range(3)) for j in range(3)]
     z = tuple(tA[m][..., None] + _sum([corner[j] * f[j][m][..., None] for j in range(3)]) for m in range(3))
-    verts = jnp.min(_box_outside_sq(z, tuple(jnp.asarray(x)[..., None] for x in ha)), axis=-1)
+    verts = jnp.min(materialize(_box_outside_sq(z, tuple(jnp.asarray(x)[..., None] for x in ha))), axis=-1)
     sq = [edges, verts]
     return jnp.where(sat > 0.0, safe_sqrt(_min(sq)), sat)
