@@ -530,4 +530,33 @@ def np_workcell_margins(robot: jv.Robot, T_ee_cam, T_base_obj, points_obj, scene
                              np.broadcast_to((hi - lo) / 2, (K, 3)), samples)[1]
         clear = np.minimum(clear, tb - radius)
         cam = min(cam, ref_box_box(T_camera_box, h_cam, T_box, (hi - lo) / 2, samples))
-    return float(occ.min()), float(min(clear.min(), cam) - float(scene.clearance_m))
+    clearance = min(clear.min(), cam) - float(scene.clearance_m)
+    if getattr(scene, "self_collision", False):
+        qlim = np.asarray(robot.qlim, float)
+        middle = qlim.mean(axis=1)
+        q_ref = np.where(np.isfinite(middle), middle, np.clip(0.0, qlim[:, 0], qlim[:, 1]))
+        checked = np_self_margins(robot, T_ee_cam, scene, q_ref, samples) > 0
+        own = np_self_margins(robot, T_ee_cam, scene, q, samples)[checked]
+        clearance = min(clearance, own.min(initial=np.inf))
+    return float(occ.min()), float(clearance)
+
+
+def np_self_margins(robot: jv.Robot, T_ee_cam, scene, q, samples=2001):
+    """The self-collision candidates' margins (m, both radii and the clearance taken off) at
+    ``q`` in float64 numpy, by the rules of ``jaxvis.scene.margins``' notes: every pair of body
+    segments on links two or more apart, then the camera box against each segment of a link
+    below the last (in that order)."""
+    segs, body, T_cam = np_body_segments(robot, q, T_ee_cam)
+    n = robot.n
+    r = scene.link_radius_m if scene.link_radius_m is not None else robot.link_radius_m
+    radius = np.broadcast_to(np.asarray(0.045 if r is None else r, float), (n,))[body - 1]
+    K = body.shape[0]
+    pairs = np.asarray([(i, j) for j in range(K) for i in range(j) if body[j] - body[i] >= 2], int).reshape(-1, 2)
+    I, J = pairs[:, 0], pairs[:, 1]
+    out = ref_segment_segment(segs[I, 0], segs[I, 1], segs[J, 0], segs[J, 1], samples)[1] - radius[I] - radius[J]
+    near = np.nonzero(body < n)[0]
+    w, h, length = np.asarray(scene.camera_size_m, float)
+    T_box = T_cam @ np_trans(0.0, 0.0, -length / 2)
+    box = ref_segment_box(segs[near, 0], segs[near, 1], np.broadcast_to(T_box, (near.size, 4, 4)),
+                          np.broadcast_to(np.array([w, h, length]) / 2, (near.size, 3)), samples)[1] - radius[near]
+    return np.concatenate([out, box]) - float(scene.clearance_m)

@@ -35,7 +35,7 @@ of the arm's body (its link capsules' axes, the camera's box) is farther than ``
 longer than its chord). Distances between sets change by at most the largest displacement of
 their points, and the obstacles, the
 table and the target stand still, so the clearance over the interval is at least its value at
-an end minus ``D``; a sight line's start (the camera centre, ``SIGHT_TRIM_M`` along the line)
+an end minus ``D`` (``2 D`` with ``Scene.self_collision``, where both sets of a pair move); a sight line's start (the camera centre, ``SIGHT_TRIM_M`` along the line)
 moves at most ``2 D``, its end not at all, so the occlusion margin falls by at most ``3 D``
 (``2 D`` for the line, ``D`` for a link that may block it). The certified bound is then the
 binding margin's (``scene.margins``: the pixel bound, and the scene bounds at 1 px per mm).
@@ -136,7 +136,8 @@ def _interval_bounds(robot, cam, T_ee_cam, X_world, L, qs, border_px, view=None)
     corner = jnp.sqrt(0.25 * w * w + 0.25 * h * h + length * length)
     D = jnp.sum(delta * (L + corner), axis=-1)  # (S-1,) m: any body point's travel
     occ = jnp.maximum(ms.occlusion_m[:-1], ms.occlusion_m[1:]) - 3 * D
-    clr = jnp.maximum(ms.clearance_m[:-1], ms.clearance_m[1:]) - D
+    # Two parts of the arm both move (self-collision): their distance changes by up to 2 D.
+    clr = jnp.maximum(ms.clearance_m[:-1], ms.clearance_m[1:]) - (D if view.self_pairs is None else 2 * D)
     bound = jnp.minimum(bound, cell.PX_PER_M * jnp.minimum(occ, clr))
     return bound, jnp.minimum(m_samples, cell.PX_PER_M * jnp.minimum(ms.occlusion_m, ms.clearance_m))
 

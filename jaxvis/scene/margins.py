@@ -12,7 +12,14 @@ of ``vision.visibility``) and the arm's segments (``scene.body``); then
   ``scene.body.camera_box``), of the margin to the obstacles and to the table top (and to the
   box around the target's points, with ``Scene.target_is_obstacle``), a capsule's less its
   radius, minus ``Scene.clearance_m``. The first link is not checked against the table: it
-  stands on the arm's mount.
+  stands on the arm's mount. With ``Scene.self_collision`` (the default) it also covers the
+  arm against itself: every pair of capsules on links two or more apart, and the camera body
+  against the capsules of the links below its own (the last), less both radii and the
+  clearance. Adjacent links share a joint, so they are never a pair. A pair already closer
+  than the clearance at the middle of the joint limits (``self_pairs_at``) is left out too:
+  those are the links the capsule model fuses at a joint offset of zero or of less than two
+  radii (a UR's wrist links, a mount inside the last links' capsules), which the real arm's
+  housings keep apart. What remains is checked at every configuration.
 
 Both are signed like the pixel margin (``>= 0``: clear) and differentiable (the exact distances
 of ``scene.geometry``). A configuration is *feasible* when all three are ``>= 0``. Where one
@@ -39,7 +46,7 @@ from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot
 from jaxvis.scene import geometry
 from jaxvis.scene.body import arm_segments, camera_axis, camera_box, link_radii
-from jaxvis.scene.scene import Scene, box_margins3, segment_margins3
+from jaxvis.scene.scene import FAR_M, Scene, box_margins3, segment_margins3
 from jaxvis.vision import visibility
 from jaxvis.vision.camera import Camera, point_margin
 
@@ -75,7 +82,9 @@ class View(NamedTuple):
     ``scene`` with its obstacles moved into the link-0 frame, the table as ``table_normal``
     (a link-0 triple) and ``table_offset`` (a link-0 point ``p`` is ``n . p + offset`` m above the
     table top) and the target's bounding box ``target_pose`` ``(4, 4)``, ``target_half`` ``(3,)``
-    in the link-0 frame. ``scene is None``: the image alone."""
+    in the link-0 frame; ``self_pairs`` ``(P,)`` bool which of the self-collision pairs are
+    checked (``self_pairs_at``; ``None`` without ``Scene.self_collision``). ``scene is None``:
+    the image alone."""
 
     image: tuple
     T_flange_cam: se3.Rt | None = None
@@ -84,6 +93,7 @@ class View(NamedTuple):
     table_offset: Array | None = None
     target_pose: Array | None = None
     target_half: Array | None = None
+    self_pairs: Array | None = None
 
 
 def prepare(robot: Robot, T_ee_cam: Array, T_base_obj: Array, points_obj: Array, scene: Scene | None = None) -> View:
@@ -97,7 +107,7 @@ def prepare(robot: Robot, T_ee_cam: Array, T_base_obj: Array, points_obj: Array,
     pts = jnp.asarray(points_obj)
     lo, hi = jnp.min(pts, axis=0), jnp.max(pts, axis=0)
     T_obj_box = jnp.eye(4, dtype=pts.dtype).at[:3, 3].set((lo + hi) / 2)
-    return View(
+    view = View(
         image=image,
         T_flange_cam=se3.rt_from_matrix(jnp.asarray(T_ee_cam)),
         scene=scene.moved(T_0_base),
@@ -106,6 +116,11 @@ def prepare(robot: Robot, T_ee_cam: Array, T_base_obj: Array, points_obj: Array,
         target_pose=T_0_base @ jnp.asarray(T_base_obj) @ T_obj_box,
         target_half=jnp.maximum((hi - lo) / 2, 0.0),
     )
+    if not scene.self_collision:
+        return view
+    lo, hi = jnp.asarray(robot.qlim)[:, 0], jnp.asarray(robot.qlim)[:, 1]
+    middle = 0.5 * (lo + hi)  # an unbounded joint: the zero angle, or its limit's nearer end
+    return view._replace(self_pairs=self_pairs_at(robot, view, jnp.where(jnp.isfinite(middle), middle, jnp.clip(0.0, lo, hi))))
 
 
 def as_view(view) -> View:
@@ -153,7 +168,8 @@ def _first_min(x: Array) -> tuple[Array, Array]:
 
 class BodyMargins(NamedTuple):
     """The workcell's margins at one configuration, per element: ``occlusion_m`` ``(N,)`` each
-    target point's sight line, ``clearance_m`` ``(C,)`` each body element's (the clearance
+    target point's sight line, ``clearance_m`` ``(C,)`` each body element's (to the obstacles,
+    the table and, with ``Scene.self_collision``, the elements it may meet; the clearance
     already taken off), their axes ``a``, ``b`` ``(C, 3)`` (link-0 frame, m) and ``radius_m``
     ``(C,)``: the arm's capsules in ``scene.body.arm_segments``' order, then the camera body
     (its box's axis, from the optical centre back, and the half-diagonal across it, for
@@ -172,8 +188,44 @@ def _fk(robot: Robot, view: View, q: Array):
     return arm_segments(robot, q, view.T_flange_cam, keeper(q[0]))
 
 
+def self_index(robot: Robot, segs: list) -> tuple[list, list]:
+    """Static: the self-collision candidates among ``segs`` (``scene.body.arm_segments``'): the
+    capsule pairs ``(i, j)`` whose links are two or more apart, then the capsules the camera
+    body (on the last link) may meet, those of the links below the last."""
+    pairs = [(i, j) for j in range(len(segs)) for i in range(j) if segs[j].body - segs[i].body >= 2]
+    return pairs, [k for k, s in enumerate(segs) if s.body < robot.n]
+
+
+def _self_margins(robot: Robot, scene: Scene, segs: list, box) -> Array:
+    """Each self-collision candidate's margin (m, ``self_index``'s order, the clearance taken
+    off) ``(P,)``; ``box``: the camera body's ``(R, t, h)``."""
+    pairs, near = self_index(robot, segs)
+    out = []
+    if pairs:
+        first, second = [segs[i] for i, _ in pairs], [segs[j] for _, j in pairs]
+        radii = (_radii(robot, scene, [s.body for s in first]) + _radii(robot, scene, [s.body for s in second]))
+        out.append(geometry.segment_distance3(_columns([s.a for s in first]), _columns([s.b for s in first]),
+                                              _columns([s.a for s in second]), _columns([s.b for s in second])) - radii)
+    if near:
+        mine = [segs[k] for k in near]
+        out.append(geometry.segment_box_margin3(_columns([s.a for s in mine]), _columns([s.b for s in mine]), *box)
+                   - _radii(robot, scene, [s.body for s in mine]))
+    if not out:
+        return jnp.zeros((0,), jnp.asarray(robot.qlim).dtype)
+    return jnp.concatenate(out) - scene.clearance_m
+
+
+def self_pairs_at(robot: Robot, view: View, q_ref: Array) -> Array:
+    """``(P,)`` bool: the self-collision candidates clear at ``q_ref`` ``(n,)`` (``View.self_pairs``;
+    ``prepare`` takes the middle of the joint limits). A pair that fails there fails everywhere
+    the capsule model fuses two links, and is left out (module notes)."""
+    segs, T_0_cam = _fk(robot, view, jnp.asarray(q_ref))
+    return _self_margins(robot, view.scene, segs, camera_box(T_0_cam, view.scene.camera_size_m)) > 0
+
+
 def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
-    """``(occlusion (N,), clearance (C,), capsule ends (triples of (C,)), radii (C,))``."""
+    """``(occlusion (N,), clearance (C,), capsule ends (triples of (C,)), radii (C,), self-collision
+    margins (P,) or None)``."""
     scene = view.scene
     X, Y, Z = view.image[1]
     # Sight lines, triples of (N,): the camera centre to each point, trimmed at both ends.
@@ -213,13 +265,33 @@ def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
         dist = jnp.minimum(dist, geometry.segment_box_margin3(ca, cb, Rt_, tt, ht) - radius)
         target = tuple(tuple(x[None] for x in u) for u in (Rt_, tt, ht))
     cam = jnp.minimum(box_margins3(scene, R, t, h, target), low)
+    own = None
+    if view.self_pairs is not None:
+        own = jnp.where(view.self_pairs, _self_margins(robot, scene, segs, (R, t, h)), FAR_M)
     cam_a, cam_b = camera_axis(T_0_cam, scene.camera_size_m[2])
     ends = tuple(tuple(jnp.concatenate([u[i], jnp.reshape(v[i], (1,))]) for i in range(3))
                  for u, v in ((ca, cam_a), (cb, cam_b)))
     # The camera's "radius" is its box's half-diagonal across the axis: what a figure draws.
     cam_r = 0.5 * safe_sqrt(scene.camera_size_m[0] ** 2 + scene.camera_size_m[1] ** 2)
     clearance = jnp.concatenate([dist, cam[None]]) - scene.clearance_m
-    return occ, clearance, ends[0], ends[1], jnp.concatenate([radius, cam_r[None]])
+    return occ, clearance, ends[0], ends[1], jnp.concatenate([radius, cam_r[None]]), own
+
+
+def _per_element(robot: Robot, segs: list, clearance: Array, own: Array) -> Array:
+    """``clearance`` ``(C,)`` with each self-collision margin folded into both of its elements."""
+    pairs, near = self_index(robot, segs)
+    K = len(segs)
+    touching = [[] for _ in range(K + 1)]
+    for p, (i, j) in enumerate(pairs):
+        touching[i].append(p)
+        touching[j].append(p)
+    for m, k in enumerate(near):
+        touching[k].append(len(pairs) + m)
+        touching[K].append(len(pairs) + m)
+    width = max(1, max(map(len, touching)))
+    pad = len(pairs) + len(near)  # the index of a FAR_M entry appended to ``own``
+    index = jnp.asarray([t + [pad] * (width - len(t)) for t in touching])
+    return jnp.minimum(clearance, jnp.min(jnp.concatenate([own, jnp.full((1,), FAR_M, own.dtype)])[index], axis=1))
 
 
 def body_margins(robot: Robot, view: View, q: Array) -> BodyMargins:
@@ -227,7 +299,9 @@ def body_margins(robot: Robot, view: View, q: Array) -> BodyMargins:
     if view.scene is None:
         raise ValueError("body_margins: the view has no scene (scene.margins.prepare with scene=)")
     segs, T_0_cam = _fk(robot, view, jnp.asarray(q))
-    occ, clr, ca, cb, radius = _workcell(robot, view, segs, T_0_cam)
+    occ, clr, ca, cb, radius, own = _workcell(robot, view, segs, T_0_cam)
+    if own is not None:
+        clr = _per_element(robot, segs, clr, own)
     return BodyMargins(occ, clr, jnp.stack(ca, axis=-1), jnp.stack(cb, axis=-1), radius)
 
 
@@ -249,12 +323,13 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
         image, vertex = visibility.first_least(pixel)
     else:
         image, vertex = functools.reduce(jnp.minimum, pixel), jnp.int32(-1)
-    occ, clr, _, _, _ = _workcell(robot, view, segs, T_0_cam)
+    occ, clr, _, _, _, own = _workcell(robot, view, segs, T_0_cam)
+    clearance = jnp.min(clr) if own is None or own.shape[0] == 0 else jnp.minimum(jnp.min(clr), jnp.min(own))
     if indices:
         occlusion, occluded = _first_min(occ)
     else:
         occlusion, occluded = jnp.min(occ), jnp.int32(-1)
-    return Margins(image, occlusion, jnp.min(clr), vertex, occluded)
+    return Margins(image, occlusion, clearance, vertex, occluded)
 
 
 def binding(m: Margins) -> Array:

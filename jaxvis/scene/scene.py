@@ -29,7 +29,7 @@ FAR_M = 1e3
     jax.tree_util.register_dataclass,
     data_fields=["box_poses", "box_half_extents", "sphere_centres", "sphere_radii", "capsule_ends",
                  "capsule_radii", "table_z", "link_radius_m", "camera_size_m", "clearance_m"],
-    meta_fields=["self_occlusion", "target_is_obstacle"],
+    meta_fields=["self_occlusion", "target_is_obstacle", "self_collision"],
 )
 @dataclasses.dataclass(frozen=True)
 class Scene:
@@ -44,7 +44,9 @@ class Scene:
     camera body, a box (width, height, length behind the optical centre); ``clearance_m``
     ``()`` the least distance the body must keep from the obstacles and the table. Static: ``self_occlusion`` (the arm's links, all but the last with the camera's
     mount, also block sight lines) and ``target_is_obstacle`` (the body must keep clear of the
-    box around the target's points too)."""
+    box around the target's points too) and ``self_collision`` (the arm's capsules two or more
+    links apart, and the camera body and the links below its own, must keep clear of each other
+    too: ``scene.margins``' notes say which pairs)."""
 
     box_poses: Array
     box_half_extents: Array
@@ -58,11 +60,12 @@ class Scene:
     clearance_m: Array = 0.0
     self_occlusion: bool = True
     target_is_obstacle: bool = True
+    self_collision: bool = True
 
     @staticmethod
     def create(boxes=(), spheres=(), capsules=(), table_z=None, dtype=None, *,
                link_radius_m=None, camera_size_m=CAMERA_SIZE_M, clearance_m=0.0,
-               self_occlusion: bool = True, target_is_obstacle: bool = True) -> Scene:
+               self_occlusion: bool = True, target_is_obstacle: bool = True, self_collision: bool = True) -> Scene:
         """``boxes``: ``(T_base_box (4, 4), size (3,) m)`` pairs (full edge lengths);
         ``spheres``: ``(centre (3,), radius)``; ``capsules``: ``(end0 (3,), end1 (3,), radius)``;
         ``table_z``: the table top's height (m), or ``None`` for none; the body's fields as in
@@ -111,7 +114,8 @@ class Scene:
             raise ValueError(f"scene.camera_size_m: need (width, height, length), finite and >= 0 m, got {camera_size_m!r}")
         if not (np.isfinite(float(clearance_m)) and float(clearance_m) >= 0):
             raise ValueError(f"scene.clearance_m: need a finite clearance >= 0 m, got {clearance_m!r}")
-        for name, flag in (("self_occlusion", self_occlusion), ("target_is_obstacle", target_is_obstacle)):
+        for name, flag in (("self_occlusion", self_occlusion), ("target_is_obstacle", target_is_obstacle),
+                           ("self_collision", self_collision)):
             if not isinstance(flag, bool):
                 raise ValueError(f"scene.{name}: need a bool, got {flag!r}")
 
@@ -124,7 +128,7 @@ class Scene:
                      table_z=jnp.asarray(-np.inf if table_z is None else float(table_z), dt),
                      link_radius_m=None if radius is None else jnp.asarray(radius, dt), camera_size_m=jnp.asarray(size, dt),
                      clearance_m=jnp.asarray(float(clearance_m), dt), self_occlusion=self_occlusion,
-                     target_is_obstacle=target_is_obstacle)
+                     target_is_obstacle=target_is_obstacle, self_collision=self_collision)
 
     def moved(self, T_a_base: Array) -> Scene:
         """The obstacles expressed in frame ``a`` (``T_a_base`` maps base-frame points there; a

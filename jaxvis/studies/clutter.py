@@ -14,6 +14,7 @@ around each task's target.
     clearance_m = 0.0
     self_occlusion = true
     target_is_obstacle = true
+    self_collision = true
 
 Distributions, per box, independent: azimuth about the target's centre ``U(-180, 180)`` deg,
 distance ``U(distance_m)`` (pushed out, where nearer, until the box's footprint circle clears
@@ -58,6 +59,7 @@ DEFAULTS = {
     "clearance_m": 0.0,
     "self_occlusion": True,
     "target_is_obstacle": True,
+    "self_collision": True,
 }
 
 
@@ -80,7 +82,7 @@ def check_options(o: dict) -> dict:
                 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in r) or not 0 < r[0] <= r[1]):
             raise ValueError(f"{name}: need [lo, hi] with 0 < lo <= hi (m), got {r!r}")
         out[name] = [float(r[0]), float(r[1])]
-    for name in ("self_occlusion", "target_is_obstacle"):
+    for name in ("self_occlusion", "target_is_obstacle", "self_collision"):
         if not isinstance(out[name], bool):
             raise ValueError(f"{name}: need true or false, got {out[name]!r}")
     # The body's fields (pure Python: a study file is checked before JAX starts).
@@ -151,7 +153,8 @@ def scenes(robot: Robot, scenarios: Scenario, ids, seed: int, options: dict) -> 
                  sphere_radii=arr(np.zeros((n, 0))), capsule_ends=arr(np.zeros((n, 0, 2, 3))),
                  capsule_radii=arr(np.zeros((n, 0))), table_z=arr(table), link_radius_m=rep(body.link_radius_m),
                  camera_size_m=rep(body.camera_size_m), clearance_m=rep(body.clearance_m),
-                 self_occlusion=o["self_occlusion"], target_is_obstacle=o["target_is_obstacle"])
+                 self_occlusion=o["self_occlusion"], target_is_obstacle=o["target_is_obstacle"],
+                 self_collision=o["self_collision"])
 
 
 def with_clutter(robot: Robot, scenarios: Scenario, ids, seed: int, options: dict | None) -> Scenario:

@@ -202,3 +202,36 @@ def test_no_false_certificates_through_distorted_lenses(lens):
         decided = ok & (_valid_radius_term(robot, cam, scs, q1, 64 * 100) <= dense + 1e-6)
         assert (decided & visible).sum() >= 25, (decided & visible).sum()
         assert (decided & cert).sum() >= 10, (decided & cert).sum()
+
+
+@pytest.mark.slow
+def test_no_false_certificates_in_a_cluttered_cell(segments):
+    """With a workcell (the table, 4 random boxes, the target box, self-collision) the
+    certificate bounds the binding margin (``scene.margins``: pixels, and the occlusion and
+    clearance at 1 px per mm): never above the minimum of 50x denser sampling, and no segment
+    certified whose dense samples fail."""
+    from jaxvis.scene import margins as cell
+    from jaxvis.studies.clutter import check_options, with_clutter
+
+    robot, cam, scs, q1, ok = segments
+    B, samples = 64, 32
+    take = lambda x: x[:B]  # noqa: E731
+    scs, q1, ok = jax.tree_util.tree_map(take, scs), q1[:B], ok[:B]
+    scs = with_clutter(robot, scs, np.arange(B), 5, check_options({"obstacles": 4}))
+    cfg = jv.PlanConfig(samples=samples, max_frames=0)
+
+    def one(sc, qb):
+        T_obj = sc.T_base_obj(robot)
+        c = certify_segment(robot, cam, sc.T_ee_cam, T_obj, sc.points_obj, sc.q_initial, qb, "linear", cfg,
+                            scene=sc.scene)
+        view = cell.prepare(robot, sc.T_ee_cam, T_obj, sc.points_obj, sc.scene)
+        s = jnp.linspace(0.0, 1.0, samples * 50)
+        m = cell.map_samples(lambda si: cell.min_margin_at(robot, cam, view, sc.q_initial + si * (qb - sc.q_initial),
+                                                           cfg.border_px), s)
+        return c, jnp.min(m)
+
+    c, dense = jax.tree_util.tree_map(np.asarray, jax.jit(jax.vmap(one))(scs, q1))
+    assert not (c.certified & ok & (dense < 0)).any()
+    bounded = ok & np.isfinite(c.lower_bound_px)
+    assert (c.lower_bound_px[bounded] <= dense[bounded] + 1e-3).all()
+    assert (c.certified & ok).sum() >= 5 and (ok & (dense < 0)).sum() >= 5  # both kinds present

@@ -10,6 +10,7 @@ one-sided: ``-1e-9 <= fcl - ours <= FCL_SLACK_M``, with the median within 1e-7 m
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -89,7 +90,8 @@ def test_capsule_box_sphere_and_capsule_clearances_match_fcl():
 
 def test_the_arms_body_clearance_matches_fcl():
     """At random configurations, each body capsule's clearance and the camera box's
-    (``body_margins``; no table, no target box) is its least fcl distance to the scene's boxes."""
+    (``body_margins``; no table, no target box) is its least fcl distance to the scene's boxes
+    and to the parts of the arm it is checked against (self-collision)."""
     rng = np.random.default_rng(3)
     robot = jv.robots.crs_a465()
     boxes = [(_random_pose(rng, 0.6), rng.uniform(0.05, 0.3, 3)) for _ in range(3)]
@@ -106,17 +108,36 @@ def test_the_arms_body_clearance_matches_fcl():
     T_base = np.asarray(robot.T_base, float)
     gaps = []
     w, h, length = np.asarray(scene.camera_size_m, float)
+    # The self-collision pairs each element is checked against (scene.margins.self_index, those
+    # the view keeps): the body elements are arm_segments' in order, then the camera box.
+    segs, _ = cell._fk(robot, view, jnp.zeros(robot.n))
+    pairs, near = cell.self_index(robot, segs)
+    K = len(segs)
+    kept = np.asarray(view.self_pairs)
+    partners = [[] for _ in range(K + 1)]
+    for p, (i, j) in enumerate(pairs):
+        if kept[p]:
+            partners[i].append(j)
+            partners[j].append(i)
+    for m, k in enumerate(near):
+        if kept[len(pairs) + m]:
+            partners[k].append(K)
+            partners[K].append(k)
+    assert sum(map(len, partners)) > 100
     for f in range(qs.shape[0]):
+        bodies = []
         for c in range(bm.a.shape[1]):
             if c < bm.a.shape[1] - 1:
                 a = T_base[:3, :3] @ bm.a[f, c] + T_base[:3, 3]
                 b = T_base[:3, :3] @ bm.b[f, c] + T_base[:3, 3]
-                body = _capsule(a, b, bm.radius_m[f, c])
+                bodies.append(_capsule(a, b, bm.radius_m[f, c]))
             else:  # the camera body: the box behind the lens
                 T_cam = np.asarray(jv.fk(robot, qs[f]), float) @ T_ee_cam
                 T_cam[:3, 3] -= 0.5 * length * T_cam[:3, 2]
-                body = _box(T_cam, (w / 2, h / 2, length / 2))
-            ref = min(_distance(body, _box(T, hh / 2)) for T, hh in boxes)
+                bodies.append(_box(T_cam, (w / 2, h / 2, length / 2)))
+        for c, body in enumerate(bodies):
+            ref = min([_distance(body, _box(T, hh / 2)) for T, hh in boxes]
+                      + [_distance(body, bodies[o]) for o in partners[c]])
             if ref > 1e-3:
                 gaps.append(_agrees(bm.clearance_m[f, c], ref))
             elif ref <= 0.0:

@@ -134,6 +134,43 @@ def test_self_occlusion_by_the_upper_arm():
             np.testing.assert_allclose(float(m.occlusion_m), ref[0], atol=1e-9)
 
 
+def test_a_folded_elbow_collides_with_the_arm_itself():
+    """A UR5e folding its elbow through 180 deg brings the wrist and the camera into its base
+    and shoulder: the clearance (no obstacles, no table) goes negative on the way and matches
+    the reference at every sample; without ``self_collision`` nothing is near. The middle of the
+    limits is clear, and the only pairs left out are those the capsule model fuses at the wrist
+    (the wrist-1 link against the last, whose joint offset d5 is under two radii, and the camera
+    body against the wrist-2 link it sits on)."""
+    robot = jv.robots.ur5e()
+    _, cam, _ = overhead_task(*DIRECT_CASE)
+    T_ee_cam = _pose([0.0, 0.0, 0.05])
+    T_base_obj, points = _pose([0.4, 0.3, 0.2]), np.zeros((1, 3))
+    scene = jv.Scene.create(target_is_obstacle=False)
+    view = cell.prepare(robot, T_ee_cam, T_base_obj, points, scene)
+    segs, _ = cell._fk(robot, view, jnp.zeros(robot.n))
+    pairs, near = cell.self_index(robot, segs)
+    assert all(segs[j].body - segs[i].body >= 2 for i, j in pairs)  # adjacent links never
+    labels = [(segs[i].body, segs[j].body) for i, j in pairs] + [(segs[k].body, "camera") for k in near]
+    assert {labels[k] for k in np.nonzero(~np.asarray(view.self_pairs))[0]} == {(4, 6), (5, "camera")}
+    f = _margins_fn(robot, cam)
+    q_mid = np.asarray(robot.qlim).mean(axis=1)
+    assert float(f(view, jnp.asarray(q_mid)).clearance_m) > 0
+    elbow = np.deg2rad(np.linspace(150.0, 210.0, 13))
+    qs = np.stack([np.deg2rad([0.0, -90.0, 0.0, 0.0, 90.0, 0.0]) + [0, 0, e, 0, 0, 0] for e in elbow])
+    got = np.asarray([float(f(view, jnp.asarray(q)).clearance_m) for q in qs])
+    ref = np.asarray([np_workcell_margins(robot, T_ee_cam, T_base_obj, points, scene, q)[1] for q in qs])
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    assert got[0] > 0 and got[-1] > 0 and got.min() < -0.05
+    # The binding elements: the wrist or the camera against the base column or the shoulder.
+    bm = jax.jit(lambda v, q: cell.body_margins(robot, v, q))(view, jnp.asarray(qs[6]))
+    hit = np.nonzero(np.asarray(bm.clearance_m) < 0)[0]
+    assert {segs[k].body if k < len(segs) else "camera" for k in hit} & {1, 2}
+    assert {segs[k].body if k < len(segs) else "camera" for k in hit} & {4, 5, 6, "camera"}
+    free = cell.prepare(robot, T_ee_cam, T_base_obj, points, jv.Scene.create(target_is_obstacle=False, self_collision=False))
+    assert free.self_pairs is None
+    assert min(float(f(free, jnp.asarray(q)).clearance_m) for q in qs) > 100.0
+
+
 def test_a_forearm_through_the_table_is_rejected():
     """A joint-linear move whose forearm swings below the table top between two clear ends:
     the path fails, with the least clearance the reference finds at the same samples (the
@@ -147,14 +184,14 @@ def test_a_forearm_through_the_table_is_rejected():
     s = np.linspace(0, 1, 64)
     lows = []
     T_base_obj = np.asarray(sc.T_base_obj(robot))
-    probe = jv.Scene.create(table_z=-10.0, self_occlusion=False, target_is_obstacle=False)
+    probe = jv.Scene.create(table_z=-10.0, self_occlusion=False, target_is_obstacle=False, self_collision=False)
     for si in s:
         qs = q0 + si * (q1 - q0)
         lows.append(np_workcell_margins(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, probe, qs)[1] - 10.0)
     lows = np.asarray(lows)  # the body's lowest point above z = 0 (m), radius included
     assert lows.min() < min(lows[0], lows[-1]) - 0.03  # the body dips between the ends
     table = 0.5 * (lows.min() + min(lows[0], lows[-1]))
-    scene = jv.Scene.create(table_z=table, self_occlusion=False, target_is_obstacle=False)
+    scene = jv.Scene.create(table_z=table, self_occlusion=False, target_is_obstacle=False, self_collision=False)
     view = cell.prepare(robot, sc.T_ee_cam, T_base_obj, sc.points_obj, scene)
     path = jax.jit(lambda v, a, b: evaluate_path(robot, cam, v, "linear", a, b, cfg))
     r = path(view, jnp.asarray(q0), jnp.asarray(q1))
@@ -307,3 +344,5 @@ def test_bad_scenes_are_refused_at_the_host_edge():
         jv.Scene.create(camera_size_m=(0.1, 0.1))
     with pytest.raises(ValueError, match="self_occlusion"):
         jv.Scene.create(self_occlusion=1)
+    with pytest.raises(ValueError, match="self_collision"):
+        jv.Scene.create(self_collision="on")

@@ -22,6 +22,7 @@ from jaxvis.studies import config as studyconfig
     ({"link_radius_m": -0.01}, "link_radius_m"),
     ({"camera_size_m": [0.1, 0.1]}, "camera_size_m"),
     ({"self_occlusion": "yes"}, "self_occlusion"),
+    ({"self_collision": 1}, "self_collision"),
 ])
 def test_bad_scene_tables_name_the_key(body, match):
     with pytest.raises(studyconfig.ConfigError, match=f"scene.*{match}"):
