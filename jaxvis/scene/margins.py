@@ -39,6 +39,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxvis._types import Array
 from jaxvis._xla import keeper, materialize, safe_sqrt
@@ -200,16 +201,17 @@ def _self_margins(robot: Robot, scene: Scene, segs: list, box) -> Array:
     """Each self-collision candidate's margin (m, ``self_index``'s order, the clearance taken
     off) ``(P,)``; ``box``: the camera body's ``(R, t, h)``."""
     pairs, near = self_index(robot, segs)
+    ca, cb = _columns([s.a for s in segs]), _columns([s.b for s in segs])
+    radius = _radii(robot, scene, [s.body for s in segs])
+    pick = lambda u, index: tuple(c[index] for c in u)  # noqa: E731
     out = []
     if pairs:
-        first, second = [segs[i] for i, _ in pairs], [segs[j] for _, j in pairs]
-        radii = (_radii(robot, scene, [s.body for s in first]) + _radii(robot, scene, [s.body for s in second]))
-        out.append(geometry.segment_distance3(_columns([s.a for s in first]), _columns([s.b for s in first]),
-                                              _columns([s.a for s in second]), _columns([s.b for s in second])) - radii)
+        first, second = np.asarray([i for i, _ in pairs]), np.asarray([j for _, j in pairs])
+        out.append(geometry.segment_distance3(pick(ca, first), pick(cb, first), pick(ca, second), pick(cb, second))
+                   - radius[first] - radius[second])
     if near:
-        mine = [segs[k] for k in near]
-        out.append(geometry.segment_box_margin3(_columns([s.a for s in mine]), _columns([s.b for s in mine]), *box)
-                   - _radii(robot, scene, [s.body for s in mine]))
+        mine = np.asarray(near)
+        out.append(geometry.segment_box_margin3(pick(ca, mine), pick(cb, mine), *box) - radius[mine])
     if not out:
         return jnp.zeros((0,), jnp.asarray(robot.qlim).dtype)
     return jnp.concatenate(out) - scene.clearance_m
