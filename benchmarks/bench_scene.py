@@ -6,7 +6,8 @@ The ``jaxvis bench`` evaluation workload (``evaluate_direct`` over ``--n`` scena
 branches x 4 joint schemes x 256 samples, float32, the CRS A465 and a 3 mm XC-HR70, one
 device) three ways: no scene (the image alone); a scene without obstacles (the table under
 the target, the arm's 6 links as capsules checked for self-occlusion and against the table and
-the target, the camera body); and that scene with 4 boxes around the target. The figures of
+the target, the camera body, and against each other: ``Scene.self_collision``), the same
+without self-collision (its cost alone); and the first scene with 4 boxes around the target. The figures of
 issue 20 are the second's overhead over the first (target: at most 25 %) and the third's rate
 (target: 20 M samples/s). Each row also gives XLA's count of the margin kernel's floating-point
 operations a sample (``cost_analysis``), the rate the evaluation runs them at, and the 4-box
@@ -81,8 +82,10 @@ def main(argv=None) -> int:
     work = args.n * 8 * len(JOINT_SCHEMES) * cfg.samples
     fn = lambda r, c, s: jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))(r, c, s, cfg)  # noqa: E731
     rows = {}
-    for name, boxes in (("image alone", None), ("scene, no obstacles", 0), ("scene, 4 boxes", 4)):
-        s = sc if boxes is None else dataclasses.replace(sc, scene=_scene(sc, robot, args.n, boxes, dt))
+    for name, boxes, own in (("image alone", None, True), ("scene, no obstacles", 0, True),
+                             ("  without self-collision", 0, False), ("scene, 4 boxes", 4, True)):
+        cell = None if boxes is None else dataclasses.replace(_scene(sc, robot, args.n, boxes, dt), self_collision=own)
+        s = sc if cell is None else dataclasses.replace(sc, scene=cell)
         m = measure(fn, robot, cam, s, repeats=args.repeats)
         m.pop("_compiled")
         flops = _kernel_flops(robot, cam, s, cfg.border_px)

@@ -217,12 +217,26 @@ def _self_margins(robot: Robot, scene: Scene, segs: list, box) -> Array:
     return jnp.concatenate(out) - scene.clearance_m
 
 
+def self_margins_at(robot: Robot, view: View, q: Array) -> Array:
+    """Every self-collision candidate's margin ``(P,)`` (m, the clearance taken off) at ``q``
+    ``(n,)``, checked or not (``View.self_pairs`` says which are); ``self_pair_bodies`` names them."""
+    segs, T_0_cam = _fk(robot, view, jnp.asarray(q))
+    return _self_margins(robot, view.scene, segs, camera_box(T_0_cam, view.scene.camera_size_m))
+
+
 def self_pairs_at(robot: Robot, view: View, q_ref: Array) -> Array:
     """``(P,)`` bool: the self-collision candidates clear at ``q_ref`` ``(n,)`` (``View.self_pairs``;
     ``prepare`` takes the middle of the joint limits). A pair that fails there fails everywhere
     the capsule model fuses two links, and is left out (module notes)."""
-    segs, T_0_cam = _fk(robot, view, jnp.asarray(q_ref))
-    return _self_margins(robot, view.scene, segs, camera_box(T_0_cam, view.scene.camera_size_m)) > 0
+    return self_margins_at(robot, view, q_ref) > 0
+
+
+def self_pair_bodies(robot: Robot, view: View) -> list[tuple]:
+    """The self-collision candidates by body, in ``self_margins_at``'s order: ``(k, l)`` for a
+    capsule of link ``k`` against one of link ``l``, ``(k, "camera")`` for the camera body."""
+    segs, _ = _fk(robot, view, jnp.zeros(robot.n, robot.dtype))
+    pairs, near = self_index(robot, segs)
+    return [(segs[i].body, segs[j].body) for i, j in pairs] + [(segs[k].body, "camera") for k in near]
 
 
 def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:

@@ -150,10 +150,12 @@ def test_a_folded_elbow_collides_with_the_arm_itself():
     segs, _ = cell._fk(robot, view, jnp.zeros(robot.n))
     pairs, near = cell.self_index(robot, segs)
     assert all(segs[j].body - segs[i].body >= 2 for i, j in pairs)  # adjacent links never
-    labels = [(segs[i].body, segs[j].body) for i, j in pairs] + [(segs[k].body, "camera") for k in near]
+    labels = cell.self_pair_bodies(robot, view)
+    assert labels == [(segs[i].body, segs[j].body) for i, j in pairs] + [(segs[k].body, "camera") for k in near]
     assert {labels[k] for k in np.nonzero(~np.asarray(view.self_pairs))[0]} == {(4, 6), (5, "camera")}
-    f = _margins_fn(robot, cam)
     q_mid = np.asarray(robot.qlim).mean(axis=1)
+    np.testing.assert_array_equal(np.asarray(cell.self_margins_at(robot, view, q_mid)) > 0, np.asarray(view.self_pairs))
+    f = _margins_fn(robot, cam)
     assert float(f(view, jnp.asarray(q_mid)).clearance_m) > 0
     elbow = np.deg2rad(np.linspace(150.0, 210.0, 13))
     qs = np.stack([np.deg2rad([0.0, -90.0, 0.0, 0.0, 90.0, 0.0]) + [0, 0, e, 0, 0, 0] for e in elbow])
