@@ -19,8 +19,10 @@ from jaxvis.studies.runner import COMPUTE_BLOCK, study_tasks
 
 pytestmark = pytest.mark.slow  # a scene study end to end
 
+# Self-collision off: the A465 never touches itself within its limits (bench_self_collision), so
+# the study's rows are the same, and its planner compiles a fifth faster; tests/scene covers it.
 CFG = {"dtype": "float32", "plan": {"samples": 64, "max_frames": 0, "servo": {"steps": 300}},
-       "scene": {"obstacles": 4}}
+       "scene": {"obstacles": 4, "self_collision": False}}
 N = 48
 
 
