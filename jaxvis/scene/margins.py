@@ -197,12 +197,17 @@ def self_index(robot: Robot, segs: list) -> tuple[list, list]:
     return pairs, [k for k, s in enumerate(segs) if s.body < robot.n]
 
 
-def _self_margins(robot: Robot, scene: Scene, segs: list, box) -> Array:
+def _capsules(robot: Robot, scene: Scene, segs: list) -> tuple:
+    """The body's capsules as columns: ``(ends a, ends b, radii)``, triples of ``(K,)`` and ``(K,)``."""
+    return _columns([s.a for s in segs]), _columns([s.b for s in segs]), _radii(robot, scene, [s.body for s in segs])
+
+
+def _self_margins(robot: Robot, scene: Scene, segs: list, capsules: tuple, box) -> Array:
     """Each self-collision candidate's margin (m, ``self_index``'s order, the clearance taken
-    off) ``(P,)``; ``box``: the camera body's ``(R, t, h)``."""
+    off) ``(P,)``; ``capsules``: ``_capsules``' columns of ``segs``; ``box``: the camera body's
+    ``(R, t, h)``."""
     pairs, near = self_index(robot, segs)
-    ca, cb = _columns([s.a for s in segs]), _columns([s.b for s in segs])
-    radius = _radii(robot, scene, [s.body for s in segs])
+    ca, cb, radius = capsules
     pick = lambda u, index: tuple(c[index] for c in u)  # noqa: E731
     out = []
     if pairs:
@@ -221,7 +226,8 @@ def self_margins_at(robot: Robot, view: View, q: Array) -> Array:
     """Every self-collision candidate's margin ``(P,)`` (m, the clearance taken off) at ``q``
     ``(n,)``, checked or not (``View.self_pairs`` says which are); ``self_pair_bodies`` names them."""
     segs, T_0_cam = _fk(robot, view, jnp.asarray(q))
-    return _self_margins(robot, view.scene, segs, camera_box(T_0_cam, view.scene.camera_size_m))
+    capsules = _capsules(robot, view.scene, segs)
+    return _self_margins(robot, view.scene, segs, capsules, camera_box(T_0_cam, view.scene.camera_size_m))
 
 
 def self_pairs_at(robot: Robot, view: View, q_ref: Array) -> Array:
@@ -254,15 +260,12 @@ def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
     occ = segment_margins3(scene, sa, sb)
     if scene.self_occlusion:
         blockers = [s for s in segs if s.body < robot.n]
-        ba, bb = _columns([s.a for s in blockers]), _columns([s.b for s in blockers])
-        br = _radii(robot, scene, [s.body for s in blockers])
+        ba, bb, br = _capsules(robot, scene, blockers)
         by_link = geometry.segment_distance3(_col(sa), _col(sb), ba, bb) - br
         occ = jnp.minimum(occ, jnp.min(by_link, axis=1))
 
     # The body's capsules (K): the links and the mount.
-    ca = _columns([s.a for s in segs])
-    cb = _columns([s.b for s in segs])
-    radius = _radii(robot, scene, [s.body for s in segs])
+    ca, cb, radius = _capsules(robot, scene, segs)
     dist = segment_margins3(scene, ca, cb)
     nrm = view.table_normal
     height = jnp.minimum(geometry.dot3(ca, nrm), geometry.dot3(cb, nrm)) + view.table_offset
@@ -283,7 +286,7 @@ def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
     cam = jnp.minimum(box_margins3(scene, R, t, h, target), low)
     own = None
     if view.self_pairs is not None:
-        own = jnp.where(view.self_pairs, _self_margins(robot, scene, segs, (R, t, h)), FAR_M)
+        own = jnp.where(view.self_pairs, _self_margins(robot, scene, segs, (ca, cb, radius), (R, t, h)), FAR_M)
     cam_a, cam_b = camera_axis(T_0_cam, scene.camera_size_m[2])
     ends = tuple(tuple(jnp.concatenate([u[i], jnp.reshape(v[i], (1,))]) for i in range(3))
                  for u, v in ((ca, cam_a), (cb, cam_b)))
