@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxvis._types import Array
 from jaxvis.kinematics.robot import Robot
@@ -140,3 +141,64 @@ def check_plan(robot: Robot, cam: Camera, scenario: Scenario, plan, cfg: PlanCon
     """``PlanCheck`` of one plan (module notes); ``segments`` as for ``plan_segments``."""
     return PlanCheck(*plan_margins(robot, cam, scenario, plan, cfg, segments),
                      failure_cause(robot, cam, scenario, plan, cfg))
+
+
+def sample_contacts(robot: Robot, view: cell.View, qs: Array, exists: Array) -> tuple[Array, Array, Array]:
+    """The workcell's margins per element at the samples ``qs`` ``(S, n)`` (``exists`` ``(S,)``:
+    ``inf`` where a sample does not, as ``direct.dense_samples`` gives them; jittable): each
+    sight line's occlusion margin ``(S, N)``, each body element's clearance to the obstacles, the
+    table and the target ``(S, C)`` (``scene.margins.element_bodies``' order; self-collision
+    apart), and each checked self-collision pair's margin ``(S, P)`` (``self_pair_bodies``' order;
+    ``inf`` for a pair left out, ``(S, 0)`` without ``Scene.self_collision``). Their least values
+    are the path's ``min_occlusion_m`` and ``min_clearance_m``."""
+    apart = view._replace(self_pairs=None)
+    bm = jax.vmap(lambda q: cell.body_margins(robot, apart, q))(qs)
+    mask = lambda x: jnp.where(exists[:, None], x, jnp.inf)  # noqa: E731
+    if view.self_pairs is None:
+        own = jnp.zeros((qs.shape[0], 0), qs.dtype)
+    else:
+        own = jnp.where(view.self_pairs, jax.vmap(lambda q: cell.self_margins_at(robot, view, q))(qs), jnp.inf)
+    return mask(bm.occlusion_m), mask(bm.clearance_m), mask(own)
+
+
+def _body_name(body) -> str:
+    return "the camera" if body == "camera" else f"link {body}"
+
+
+def nearest_contacts(robot: Robot, view: cell.View, occlusion_m, clearance_m, self_m, qs=None) -> dict:
+    """Host: where a path comes nearest the workcell, from ``sample_contacts``' three arrays
+    stacked over the path's segments (a leading axis of K). ``{"occlusion": ..., "clearance":
+    ...}``, each with ``margin_m``, ``segment`` and ``sample`` (the dense sample, 0 at the
+    segment's start) and ``what`` in words: the target point whose sight line passes nearest
+    something; the body element nearest an obstacle, the table or the target (``kind``
+    ``"collision"``), or the two parts of the self-collision pair nearest each other
+    (``"self-collision"``), with ``bodies`` the arm's parts (and ``element``, ``scene.margins.element_bodies``'
+    index, or ``pair``, ``self_pair_bodies``'). ``qs`` ``(K, S, n)``: the samples'
+    configurations, to name which obstacle (``scene.margins.element_partners``; without them,
+    "the obstacles, the table or the target"). ``None`` for a margin with no finite value."""
+    occ, clr, own = (np.asarray(x, np.float64) for x in (occlusion_m, clearance_m, self_m))
+    out = {"occlusion": None, "clearance": None}
+    if occ.size and np.isfinite(occ).any():
+        k, i, point = np.unravel_index(np.argmin(occ), occ.shape)
+        out["occlusion"] = {"margin_m": float(occ[k, i, point]), "segment": int(k), "sample": int(i),
+                            "point": int(point), "what": f"the sight line to target point {int(point)}"}
+    bodies = cell.element_bodies(robot, view)
+    best = None
+    if clr.size and np.isfinite(clr).any():
+        k, i, e = np.unravel_index(np.argmin(clr), clr.shape)
+        others = ("the obstacles, the table or the target" if view.scene.target_is_obstacle
+                  else "the obstacles or the table")
+        if qs is not None:  # the arm's own parts are self-collision, apart
+            arm = {_body_name(b) for b in bodies}
+            partners = cell.element_partners(robot, view, np.asarray(qs)[k, i], int(e))
+            others = next((n for n, _ in partners if n not in arm), others)
+        best = {"margin_m": float(clr[k, i, e]), "segment": int(k), "sample": int(i), "kind": "collision",
+                "element": int(e), "bodies": [_body_name(bodies[e])], "partner": others,
+                "what": f"{_body_name(bodies[e])} against {others}"}
+    if own.size and np.isfinite(own).any() and (best is None or own.min() < best["margin_m"]):
+        k, i, p = np.unravel_index(np.argmin(own), own.shape)
+        pair = [_body_name(b) for b in cell.self_pair_bodies(robot, view)[p]]
+        best = {"margin_m": float(own[k, i, p]), "segment": int(k), "sample": int(i), "kind": "self-collision",
+                "pair": int(p), "bodies": pair, "partner": pair[1], "what": f"{pair[0]} against {pair[1]} (self-collision)"}
+    out["clearance"] = best
+    return out

@@ -14,6 +14,7 @@ import numpy as np
 
 from jaxvis.analysis.certify import certify_plan
 from jaxvis.analysis.refine import RefineConfig, refine_plan
+from jaxvis.analysis.workcell import nearest_contacts, sample_contacts
 from jaxvis.batch.certify import certify_batch
 from jaxvis.batch.compile_cache import Program
 from jaxvis.batch.plan import plan_batch
@@ -23,7 +24,7 @@ from jaxvis.cli.options import add_refine_options, add_scenario_options, refine_
 from jaxvis.figures import animation, image
 from jaxvis.figures.animation import write_animation
 from jaxvis.figures.plan import write_plan_figure
-from jaxvis.planning.direct import evaluate_path
+from jaxvis.planning.direct import dense_samples, evaluate_path
 from jaxvis.planning.planner import COMPLETION_STAGES, Plan, completion_stages, plan
 from jaxvis.planning.status import RESCUABLE, Method, Status, failing_waypoints
 from jaxvis.scene import margins as cell
@@ -112,8 +113,21 @@ def _workcell(robot, cam, sc, p: Plan, cfg) -> dict:
     image_px = min(float(r.min_margin) for r in reps)
     occ = min(float(r.min_occlusion_m) for r in reps)
     clr = min(float(r.min_clearance_m) for r in reps)
-    terms = {"image border": image_px, "occlusion": cell.PX_PER_M * occ, "collision": cell.PX_PER_M * clr}
+    # Which elements come nearest: the same dense samples, per element (a second program).
+    def sampled(r, s, a, b, k):
+        qs, ok = dense_samples(r, scheme, a, b, k)
+        return qs, sample_contacts(r, cell.scenario_view(r, s), qs, ok)
+
+    per = [_jit(f"contacts.{scheme}", sampled)(robot, sc, jnp.asarray(a), jnp.asarray(b), cfg)
+           for a, b in zip(wp[:-1], wp[1:])]
+    qs = np.stack([q for q, _ in per])
+    contacts = nearest_contacts(robot, cell.scenario_view(robot, sc), *(np.stack(x) for x in zip(*(m for _, m in per))),
+                                qs=qs)
+    self_binds = contacts["clearance"] is not None and contacts["clearance"]["kind"] == "self-collision"
+    terms = {"image border": image_px, "occlusion": cell.PX_PER_M * occ,
+             "self-collision" if self_binds else "collision": cell.PX_PER_M * clr}
     return {"min_occlusion_m": occ, "min_clearance_m": clr, "binds": min(terms, key=terms.get),
+            "nearest": contacts,
             "segment_occlusion_m": [float(r.min_occlusion_m) for r in reps],
             "segment_clearance_m": [float(r.min_clearance_m) for r in reps]}
 
@@ -145,8 +159,9 @@ def _print_plan(title: str, d: dict) -> None:
           f"least margin {d['min_margin_px']:.1f} px, travel {d['joint_travel_rad']:.3f} rad, {d['duration_s']:.2f} s")
     print("  stages: " + "; ".join(f"{s} {o}" for s, o in d["stages"]))
     if "binds" in d:
-        print(f"  workcell: least occlusion margin {1e3 * d['min_occlusion_m']:.1f} mm, least clearance "
-              f"{1e3 * d['min_clearance_m']:.1f} mm; binding: {d['binds']}")
+        where = {k: "" if v is None else f" ({v['what']}, segment {v['segment']})" for k, v in d["nearest"].items()}
+        print(f"  workcell: least occlusion margin {1e3 * d['min_occlusion_m']:.1f} mm{where['occlusion']}, least "
+              f"clearance {1e3 * d['min_clearance_m']:.1f} mm{where['clearance']}; binding: {d['binds']}")
     if d["stages"][-1][0] == "roadmap":
         print(f"  roadmap: {d['roadmap_nodes']} nodes, {d['roadmap_edges']} passing edges, path of "
               f"{d['waypoints_before_shortcut']} waypoint(s) before shortcutting")

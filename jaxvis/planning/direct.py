@@ -162,6 +162,17 @@ def evaluate_path(
     return segment_report(robot, cam, view, q0, q1, segment(robot, scheme, q0, q1, cfg), cfg)
 
 
+def dense_samples(robot: Robot, scheme: str, q0: Array, q1: Array, cfg: PlanConfig) -> tuple[Array, Array]:
+    """The configurations ``(cfg.samples, n)`` at which ``evaluate_path`` checks the segment
+    ``q0 -> q1`` under ``scheme``, and which of them exist ``(cfg.samples,)`` (a Cartesian
+    sample whose IK fails does not)."""
+    s_dense = dense_s(cfg.samples, q0.dtype)
+    if scheme == "cartesian":
+        return cartesian_path(robot, q0, q1, s_dense)
+    seg = segment(robot, scheme, q0, q1, cfg)
+    return jax.vmap(lambda si: seg.at(q0, q1, si))(s_dense), jnp.ones(s_dense.shape, bool)
+
+
 def select(visible: Array, joint_travel: Array) -> tuple[Array, Array, Array]:
     """Eq. (7): per scheme the visible branch of least travel, and the overall choice.
 

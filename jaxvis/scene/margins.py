@@ -47,7 +47,14 @@ from jaxvis.kinematics import se3
 from jaxvis.kinematics.robot import Robot
 from jaxvis.scene import geometry
 from jaxvis.scene.body import arm_segments, camera_axis, camera_box, link_radii
-from jaxvis.scene.scene import FAR_M, Scene, box_margins3, segment_margins3
+from jaxvis.scene.scene import (
+    FAR_M,
+    Scene,
+    box_margins3,
+    box_margins_each,
+    segment_margins3,
+    segment_margins_each,
+)
 from jaxvis.vision import visibility
 from jaxvis.vision.camera import Camera, point_margin
 
@@ -245,6 +252,78 @@ def self_pair_bodies(robot: Robot, view: View) -> list[tuple]:
     return [(segs[i].body, segs[j].body) for i, j in pairs] + [(segs[k].body, "camera") for k in near]
 
 
+def element_bodies(robot: Robot, view: View) -> list:
+    """The body of each ``BodyMargins.clearance_m`` element: the link ``k`` (1..n) of each arm
+    capsule, then ``"camera"`` for the camera body."""
+    segs, _ = _fk(robot, view, jnp.zeros(robot.n, robot.dtype))
+    return [s.body for s in segs] + ["camera"]
+
+
+def _on_table(segs: list) -> list:
+    """Which segments are checked against the table: all but the first link's, which stands on
+    the mount."""
+    return [s.body > 1 for s in segs]
+
+
+def _segment_heights(view: View, a, b) -> Array:
+    """How far the segments ``a -> b`` (triples) keep above the table top (m): their lower end's."""
+    nrm = view.table_normal
+    return jnp.minimum(geometry.dot3(a, nrm), geometry.dot3(b, nrm)) + view.table_offset
+
+
+def _box_height(view: View, R, t, h) -> Array:
+    """How far a box (``camera_box``'s ``(R, t, h)``) keeps above the table top (m): its lowest corner's."""
+    nrm = view.table_normal
+    axes = [(R[i], R[3 + i], R[6 + i]) for i in range(3)]
+    return geometry.dot3(t, nrm) + view.table_offset - sum(h[i] * jnp.abs(geometry.dot3(axes[i], nrm)) for i in range(3))
+
+
+def _target_box(view: View) -> tuple:
+    """The target's bounding box as ``geometry.segment_box_margin3``'s ``(R, t, h)`` (link-0 frame)."""
+    P = view.target_pose
+    return (tuple(P[i, j] for i in range(3) for j in range(3)), (P[0, 3], P[1, 3], P[2, 3]),
+            (view.target_half[0], view.target_half[1], view.target_half[2]))
+
+
+def element_partners(robot: Robot, view: View, q: Array, element: int) -> list[tuple[str, float]]:
+    """Host: the margins (m, the clearance taken off) of body element ``element``
+    (``element_bodies``' index) at ``q`` ``(n,)`` against each thing it is checked against, named
+    and least first: ``"box k"``, ``"sphere k"``, ``"capsule k"`` (``Scene.create``'s order),
+    ``"the table"``, ``"the target"`` (``Scene.target_is_obstacle``) and, with
+    ``Scene.self_collision``, the parts of the arm of its checked pairs (``"link l"``,
+    ``"the camera"``). What ``BodyMargins.clearance_m[element]`` is the least of."""
+    scene = view.scene
+    segs, T_0_cam = _fk(robot, view, jnp.asarray(q))
+    out = []
+    if element < len(segs):
+        ca, cb, radius = _capsules(robot, scene, segs)
+        a, b, r = tuple(c[element] for c in ca), tuple(c[element] for c in cb), radius[element]
+        each = segment_margins_each(scene, a, b)
+        if _on_table(segs)[element]:
+            out.append(("the table", _segment_heights(view, a, b) - r))
+        if scene.target_is_obstacle:
+            out.append(("the target", geometry.segment_box_margin3(a, b, *_target_box(view)) - r))
+    else:
+        R, t, h = camera_box(T_0_cam, scene.camera_size_m)
+        each, r = box_margins_each(scene, R, t, h), 0.0
+        out.append(("the table", _box_height(view, R, t, h)))
+        if scene.target_is_obstacle:
+            target = tuple(tuple(jnp.reshape(x, (1,)) for x in u) for u in _target_box(view))
+            out.append(("the target", geometry.box_box_margin3(R, t, h, *target)[0]))
+    for kind, m in each.items():
+        out += [(f"{kind} {k}", m[k] - r) for k in range(m.shape[-1])]
+    out = [(name, float(m - scene.clearance_m)) for name, m in out]
+    if view.self_pairs is not None:
+        names = [("the camera" if b == "camera" else f"link {b}") for b in element_bodies(robot, view)]
+        pairs, near = self_index(robot, segs)
+        ends = [(i, j) for i, j in pairs] + [(k, len(segs)) for k in near]
+        own = np.asarray(self_margins_at(robot, view, q))
+        for p, (i, j) in enumerate(ends):
+            if bool(view.self_pairs[p]) and element in (i, j):
+                out.append((names[j if element == i else i], float(own[p])))
+    return sorted(out, key=lambda x: x[1])
+
+
 def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
     """``(occlusion (N,), clearance (C,), capsule ends (triples of (C,)), radii (C,), self-collision
     margins (P,) or None)``."""
@@ -267,20 +346,14 @@ def _workcell(robot: Robot, view: View, segs: list, T_0_cam: se3.Rt) -> tuple:
     # The body's capsules (K): the links and the mount.
     ca, cb, radius = _capsules(robot, scene, segs)
     dist = segment_margins3(scene, ca, cb)
-    nrm = view.table_normal
-    height = jnp.minimum(geometry.dot3(ca, nrm), geometry.dot3(cb, nrm)) + view.table_offset
-    on_table = jnp.asarray([s.body > 1 for s in segs])  # the first link stands on the mount
-    dist = jnp.where(on_table, jnp.minimum(dist, height), dist) - radius
+    on_table = jnp.asarray(_on_table(segs))
+    dist = jnp.where(on_table, jnp.minimum(dist, _segment_heights(view, ca, cb)), dist) - radius
     # The camera body, a box: its lowest corner above the table, its margins to the obstacles.
     R, t, h = camera_box(T_0_cam, scene.camera_size_m)
-    axes = [(R[i], R[3 + i], R[6 + i]) for i in range(3)]
-    low = geometry.dot3(t, nrm) + view.table_offset - sum(h[i] * jnp.abs(geometry.dot3(axes[i], nrm)) for i in range(3))
+    low = _box_height(view, R, t, h)
     target = None
     if scene.target_is_obstacle:
-        P = view.target_pose
-        Rt_ = tuple(P[i, j] for i in range(3) for j in range(3))
-        tt = (P[0, 3], P[1, 3], P[2, 3])
-        ht = (view.target_half[0], view.target_half[1], view.target_half[2])
+        Rt_, tt, ht = _target_box(view)
         dist = jnp.minimum(dist, geometry.segment_box_margin3(ca, cb, Rt_, tt, ht) - radius)
         target = tuple(tuple(x[None] for x in u) for u in (Rt_, tt, ht))
     cam = jnp.minimum(box_margins3(scene, R, t, h, target), low)

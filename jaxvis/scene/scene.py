@@ -154,43 +154,65 @@ def box_triples(scene: Scene) -> tuple[tuple, tuple, tuple]:
             tuple(H[..., i] for i in range(3)))
 
 
+def segment_margins_each(scene: Scene, a, b) -> dict[str, Array]:
+    """The signed margins (m) between the segments ``a -> b`` (triples of arrays of one shape,
+    any) and each obstacle, by kind: ``{"box": (..., B), "sphere": (..., S), "capsule": (..., C)}``
+    in ``Scene.create``'s order, a kind the scene has none of left out. The obstacles run along
+    the last axis: one kernel per kind."""
+    a, b = (tuple(jnp.asarray(c)[..., None] for c in u) for u in (a, b))
+    out = {}
+    if scene.box_poses.shape[0]:
+        out["box"] = geometry.segment_box_margin3(a, b, *box_triples(scene))
+    if scene.sphere_centres.shape[0]:
+        c = tuple(scene.sphere_centres[:, i] for i in range(3))
+        out["sphere"] = geometry.point_segment_distance3(c, a, b) - scene.sphere_radii
+    if scene.capsule_ends.shape[0]:
+        e0, e1 = (tuple(scene.capsule_ends[:, k, i] for i in range(3)) for k in (0, 1))
+        out["capsule"] = geometry.segment_distance3(a, b, e0, e1) - scene.capsule_radii
+    return out
+
+
+def _least(shape_of, like, each: dict) -> Array:
+    """The least over every obstacle of ``each`` (a ``*_margins_each``), ``FAR_M`` for none."""
+    out = jnp.full(jnp.shape(shape_of), FAR_M, jnp.result_type(shape_of, like, 0.0))
+    for m in each.values():
+        out = jnp.minimum(out, jnp.min(m, axis=-1))
+    return out
+
+
 def segment_margins3(scene: Scene, a, b) -> Array:
     """Least signed margin (m) between the segments ``a -> b`` (triples of arrays of one shape,
     any) and the obstacles, of that shape (the table not included: a sight line may pass over
-    it); ``FAR_M`` for none. The obstacles run along a last axis: one kernel per kind."""
-    a, b = (tuple(jnp.asarray(c)[..., None] for c in u) for u in (a, b))
-    out = jnp.full(jnp.shape(a[0])[:-1], FAR_M, jnp.result_type(a[0], b[0], 0.0))
-    if scene.box_poses.shape[0]:
-        out = jnp.minimum(out, jnp.min(geometry.segment_box_margin3(a, b, *box_triples(scene)), axis=-1))
+    it); ``FAR_M`` for none."""
+    return _least(jnp.asarray(a[0]), jnp.asarray(b[0]), segment_margins_each(scene, a, b))
+
+
+def box_margins_each(scene: Scene, R, t, h, more_boxes=None) -> dict[str, Array]:
+    """``segment_margins_each`` for boxes (``geometry.box_frame3``'s rotation ``R``, centre ``t``
+    and half-extents ``h``: triples of arrays of one shape); ``more_boxes``: boxes besides the
+    scene's, as ``box_triples``' ``(R, t, h)`` of ``(M,)`` arrays, after the scene's along
+    ``"box"`` (one copy of the box-box kernel in the program)."""
+    R, t, h = (tuple(jnp.asarray(c)[..., None] for c in u) for u in (R, t, h))
+    boxes = box_triples(scene)
+    if more_boxes is not None:
+        boxes = tuple(tuple(jnp.concatenate([a, jnp.asarray(b)]) for a, b in zip(u, v)) for u, v in zip(boxes, more_boxes))
+    out = {}
+    if boxes[1][0].shape[0]:
+        out["box"] = geometry.box_box_margin3(R, t, h, *boxes)
     if scene.sphere_centres.shape[0]:
         c = tuple(scene.sphere_centres[:, i] for i in range(3))
-        out = jnp.minimum(out, jnp.min(geometry.point_segment_distance3(c, a, b) - scene.sphere_radii, axis=-1))
+        out["sphere"] = geometry.box_signed_distance3(c, R, t, h) - scene.sphere_radii
     if scene.capsule_ends.shape[0]:
         e0, e1 = (tuple(scene.capsule_ends[:, k, i] for i in range(3)) for k in (0, 1))
-        out = jnp.minimum(out, jnp.min(geometry.segment_distance3(a, b, e0, e1) - scene.capsule_radii, axis=-1))
+        out["capsule"] = geometry.segment_box_margin3(e0, e1, R, t, h) - scene.capsule_radii
     return out
 
 
 def box_margins3(scene: Scene, R, t, h, more_boxes=None) -> Array:
     """Least signed margin (m) between a box (``geometry.box_frame3``'s rotation ``R``, centre
     ``t`` and half-extents ``h``: triples of arrays of one shape) and the obstacles, of that
-    shape (the table not included); ``FAR_M`` for none. ``more_boxes``: boxes besides the
-    scene's, as ``box_triples``' ``(R, t, h)`` of ``(M,)`` arrays, measured in the same kernel
-    (one copy of it in the program)."""
-    R, t, h = (tuple(jnp.asarray(c)[..., None] for c in u) for u in (R, t, h))
-    out = jnp.full(jnp.shape(t[0])[:-1], FAR_M, jnp.result_type(t[0], h[0], 0.0))
-    boxes = box_triples(scene)
-    if more_boxes is not None:
-        boxes = tuple(tuple(jnp.concatenate([a, jnp.asarray(b)]) for a, b in zip(u, v)) for u, v in zip(boxes, more_boxes))
-    if boxes[1][0].shape[0]:
-        out = jnp.minimum(out, jnp.min(geometry.box_box_margin3(R, t, h, *boxes), axis=-1))
-    if scene.sphere_centres.shape[0]:
-        c = tuple(scene.sphere_centres[:, i] for i in range(3))
-        out = jnp.minimum(out, jnp.min(geometry.box_signed_distance3(c, R, t, h) - scene.sphere_radii, axis=-1))
-    if scene.capsule_ends.shape[0]:
-        e0, e1 = (tuple(scene.capsule_ends[:, k, i] for i in range(3)) for k in (0, 1))
-        out = jnp.minimum(out, jnp.min(geometry.segment_box_margin3(e0, e1, R, t, h) - scene.capsule_radii, axis=-1))
-    return out
+    shape (the table not included); ``FAR_M`` for none. ``more_boxes`` as for ``box_margins_each``."""
+    return _least(jnp.asarray(t[0]), jnp.asarray(h[0]), box_margins_each(scene, R, t, h, more_boxes))
 
 
 def segment_margin(scene: Scene, a: Array, b: Array) -> Array:

@@ -78,6 +78,11 @@ def test_scene_margins_match_the_per_segment_recheck_and_causes_the_direct_moves
         w = _workcell(robot, cam, sc, p, cfg)  # jaxvis plan's re-check: one segment at a time
         assert float(_col(t, "min_occlusion_m")[i]) == pytest.approx(w["min_occlusion_m"], abs=1e-6)
         assert float(_col(t, "min_clearance_m")[i]) == pytest.approx(w["min_clearance_m"], abs=1e-6)
+        # What it names as nearest attains those margins, at the same samples, element by element.
+        near = w["nearest"]
+        assert near["occlusion"]["margin_m"] == pytest.approx(w["min_occlusion_m"], abs=1e-6)
+        assert near["clearance"]["margin_m"] == pytest.approx(w["min_clearance_m"], abs=1e-6)
+        assert near["clearance"]["kind"] == "collision" and w["binds"] != "self-collision"  # self-collision off
     # A failed task's cause is what a direct move breaks: some valid path fails by it, none passes.
     failed = np.nonzero(np.isin(st, ["NO_PATH_FOUND", "SERVO_FAILED", "WAYPOINTS_EXHAUSTED"]))[0][:4]
     if not failed.size:
