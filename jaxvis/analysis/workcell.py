@@ -161,10 +161,6 @@ def sample_contacts(robot: Robot, view: cell.View, qs: Array, exists: Array) -> 
     return mask(bm.occlusion_m), mask(bm.clearance_m), mask(own)
 
 
-def _body_name(body) -> str:
-    return "the camera" if body == "camera" else f"link {body}"
-
-
 def nearest_contacts(robot: Robot, view: cell.View, occlusion_m, clearance_m, self_m, qs=None) -> dict:
     """Host: where a path comes nearest the workcell, from ``sample_contacts``' three arrays
     stacked over the path's segments (a leading axis of K). ``{"occlusion": ..., "clearance":
@@ -189,15 +185,15 @@ def nearest_contacts(robot: Robot, view: cell.View, occlusion_m, clearance_m, se
         others = ("the obstacles, the table or the target" if view.scene.target_is_obstacle
                   else "the obstacles or the table")
         if qs is not None:  # the arm's own parts are self-collision, apart
-            arm = {_body_name(b) for b in bodies}
+            arm = {cell.body_name(b) for b in bodies}
             partners = cell.element_partners(robot, view, np.asarray(qs)[k, i], int(e))
             others = next((n for n, _ in partners if n not in arm), others)
         best = {"margin_m": float(clr[k, i, e]), "segment": int(k), "sample": int(i), "kind": "collision",
-                "element": int(e), "bodies": [_body_name(bodies[e])], "partner": others,
-                "what": f"{_body_name(bodies[e])} against {others}"}
+                "element": int(e), "bodies": [cell.body_name(bodies[e])], "partner": others,
+                "what": f"{cell.body_name(bodies[e])} against {others}"}
     if own.size and np.isfinite(own).any() and (best is None or own.min() < best["margin_m"]):
         k, i, p = np.unravel_index(np.argmin(own), own.shape)
-        pair = [_body_name(b) for b in cell.self_pair_bodies(robot, view)[p]]
+        pair = [cell.body_name(b) for b in cell.self_pair_bodies(robot, view)[p]]
         best = {"margin_m": float(own[k, i, p]), "segment": int(k), "sample": int(i), "kind": "self-collision",
                 "pair": int(p), "bodies": pair, "partner": pair[1], "what": f"{pair[0]} against {pair[1]} (self-collision)"}
     out["clearance"] = best

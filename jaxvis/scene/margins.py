@@ -259,6 +259,11 @@ def element_bodies(robot: Robot, view: View) -> list:
     return [s.body for s in segs] + ["camera"]
 
 
+def body_name(body) -> str:
+    """An ``element_bodies`` entry in words: ``"link k"`` or ``"the camera"``."""
+    return "the camera" if body == "camera" else f"link {body}"
+
+
 def _on_table(segs: list) -> list:
     """Which segments are checked against the table: all but the first link's, which stands on
     the mount."""
@@ -314,7 +319,7 @@ def element_partners(robot: Robot, view: View, q: Array, element: int) -> list[t
         out += [(f"{kind} {k}", m[k] - r) for k in range(m.shape[-1])]
     out = [(name, float(m - scene.clearance_m)) for name, m in out]
     if view.self_pairs is not None:
-        names = [("the camera" if b == "camera" else f"link {b}") for b in element_bodies(robot, view)]
+        names = [body_name(b) for b in element_bodies(robot, view)]
         pairs, near = self_index(robot, segs)
         ends = [(i, j) for i, j in pairs] + [(k, len(segs)) for k in near]
         own = np.asarray(self_margins_at(robot, view, q))
