@@ -44,7 +44,8 @@ class Trajectory:
     every frame: ``occlusion_m`` ``(F, N)`` each vertex's sight line's margin to the obstacles
     and the arm; ``body`` ``(F, C, 2, 3)`` the body's capsule axes in the world frame (the
     arm's segments, the mount, the camera body) with ``body_radius_m`` ``(C,)``, and
-    ``clearance_m`` ``(F, C)`` each one's clearance margin; ``body_waypoints``,
+    ``clearance_m`` ``(F, C)`` each one's clearance margin, ``nearest`` the least one's element
+    and what it comes nearest, in words ("link 2 against the table"); ``body_waypoints``,
     ``clearance_waypoints_m`` the same at the waypoints. ``frustum`` ``(F, 4 * RIM_POINTS, 3)``: the image border's rays cut at the
     target's mean depth; ``frustum_waypoints`` likewise. The rest as ``execution.Execution``,
     cut to the used frames and waypoints.
@@ -83,6 +84,7 @@ class Trajectory:
     body: np.ndarray | None = None
     body_waypoints: np.ndarray | None = None
     body_radius_m: np.ndarray | None = None
+    nearest: str | None = None
 
     @property
     def occluded(self) -> np.ndarray:
@@ -244,7 +246,12 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
         check = built_once(("figures", "workcell"), lambda: Program("figures.workcell", _workcell))
         at, at_wp = _as(check(robot, dataclasses.replace(scenario, scene=scene), np.asarray(ex.q[:F], dtype),
                               np.asarray(plan.waypoints, dtype)[:K]), np.float64)
-        work = dict(scene=scene, occlusion_m=at.occlusion_m, clearance_m=at.clearance_m,
+        # What the least clearance is to, in words, at its frame (scene.margins.element_partners).
+        f, e = np.unravel_index(np.argmin(at.clearance_m), at.clearance_m.shape)
+        view = cell.scenario_view(robot, dataclasses.replace(scenario, scene=scene))
+        partner = cell.element_partners(robot, view, np.asarray(ex.q[f], dtype), int(e))[0][0]
+        nearest = f"{cell.body_name(cell.element_bodies(robot, view)[e])} against {partner}"
+        work = dict(scene=scene, occlusion_m=at.occlusion_m, clearance_m=at.clearance_m, nearest=nearest,
                     clearance_waypoints_m=at_wp.clearance_m, body_radius_m=at.radius_m[0],
                     body=_to_world(robot, np.stack([at.a, at.b], axis=-2)),
                     body_waypoints=_to_world(robot, np.stack([at_wp.a, at_wp.b], axis=-2)))

@@ -306,11 +306,17 @@ def test_the_workcell_blocks_sight_lines_and_touches_links(paper, cell):
         corners = ref_box_edges(T_cam, (w / 2, h / 2, length / 2)).reshape(-1, 3)
         assert tr.clearance_m[f, -1] <= corners[:, 2].min() - 0.3 + 1e-9
     assert tr.colliding[:, np.nonzero(body == 2)[0][0]].all() and not tr.colliding[:, ~on_table].any()
+    # The title names the element of least clearance, and the table where the reference's height
+    # says so (here the wrist, 11 cm into the table top at the end).
+    f, e = np.unravel_index(np.argmin(tr.clearance_m), tr.clearance_m.shape)
+    assert tr.nearest.startswith(f"link {body[e]} against " if e < body.shape[0] else "the camera against ")
+    if e < body.shape[0] and abs(tr.clearance_m[f, e] - (low[f, e] - float(scene.clearance_m))) < 1e-6:
+        assert tr.nearest.endswith(" against the table")
     fig, (ax3, axi) = figures.plan_figure(robot, cam, sc, plan, cfg, trajectory_=tr)
     labels = [ln.get_label() for ln in axi.get_lines()] + [ln.get_label() for ln in ax3.get_lines()]
     assert any(name.startswith("sight line blocked") for name in labels)
     assert any(name.startswith("a link hits the workcell") for name in labels)
-    assert "sight lines blocked in" in fig._suptitle.get_text()
+    assert "sight lines blocked in" in fig._suptitle.get_text() and tr.nearest in fig._suptitle.get_text()
     import matplotlib.pyplot as plt
 
     plt.close(fig)
