@@ -35,7 +35,8 @@ def workcell(tr: Trajectory) -> str:
         return ""
     hidden, hit = tr.occluded.any(axis=1), tr.colliding.any(axis=1)
     return (f"\nsight lines blocked in {int(hidden.sum())} of {tr.frames} frames; links hit the workcell in "
-            f"{int(hit.sum())} (least clearance {1000 * float(tr.clearance_m.min()):.0f} mm: {tr.nearest})")
+            f"{int(hit.sum())} (least clearance {1000 * float(tr.clearance_m.min()):.0f} mm"
+            + (f": {tr.nearest})" if tr.nearest else ")"))
 
 
 def draw_world(ax, tr: Trajectory) -> None:

@@ -249,8 +249,9 @@ def trajectory(robot, cam: Camera, scenario: Scenario, plan: Plan, cfg: PlanConf
         # What the least clearance is to, in words, at its frame (scene.margins.element_partners).
         f, e = np.unravel_index(np.argmin(at.clearance_m), at.clearance_m.shape)
         view = cell.scenario_view(robot, dataclasses.replace(scenario, scene=scene))
-        partner = cell.element_partners(robot, view, np.asarray(ex.q[f], dtype), int(e))[0][0]
-        nearest = f"{cell.body_name(cell.element_bodies(robot, view)[e])} against {partner}"
+        partners = cell.element_partners(robot, view, np.asarray(ex.q[f], dtype), int(e))
+        nearest = (f"{cell.body_name(cell.element_bodies(robot, view)[e])} against {partners[0][0]}"
+                   if partners else None)  # None: nothing the element is checked against (an empty cell)
         work = dict(scene=scene, occlusion_m=at.occlusion_m, clearance_m=at.clearance_m, nearest=nearest,
                     clearance_waypoints_m=at_wp.clearance_m, body_radius_m=at.radius_m[0],
                     body=_to_world(robot, np.stack([at.a, at.b], axis=-2)),
