@@ -1,6 +1,7 @@
 """The workcell's cost: direct-move evaluation samples per second with and without a scene.
 
     python benchmarks/bench_scene.py [--n 2000] [--repeats 3] [--json FILE]
+    python benchmarks/bench_scene.py --breakdown   # the kernel's flops, check by check
 
 The ``jaxvis bench`` evaluation workload (``evaluate_direct`` over ``--n`` scenarios x 8
 branches x 4 joint schemes x 256 samples, float32, the CRS A465 and a 3 mm XC-HR70, one
@@ -67,17 +68,42 @@ def _kernel_flops(robot, cam, sc, border_px) -> float:
     return float((ca or {}).get("flops", float("nan"))) / 1000
 
 
+#: The scene's checks switched off one after another (``--breakdown``), cumulatively.
+STEPS_OFF = (("all on", {}), ("self-collision off", dict(self_collision=False)),
+             ("and self-occlusion off", dict(self_collision=False, self_occlusion=False)),
+             ("and the target no obstacle", dict(self_collision=False, self_occlusion=False, target_is_obstacle=False)))
+
+
+def _breakdown(robot, cam, cfg, dt) -> int:
+    """``--breakdown``: the margin kernel's flops a sample for 0 and 4 boxes, each check off in turn."""
+    sc = direct_scenarios(robot, 4, dtype=dt)
+    print(f"image alone: {_kernel_flops(robot, cam, sc, cfg.border_px):,.0f} flops a sample (XLA's count)")
+    print("| scene | " + " | ".join(name for name, _ in STEPS_OFF) + " |")
+    print("| --- |" + " ---: |" * len(STEPS_OFF))
+    for boxes in (0, 4):
+        base = _scene(sc, robot, 4, boxes, dt)
+        counts = [_kernel_flops(robot, cam, dataclasses.replace(sc, scene=dataclasses.replace(base, **kw)), cfg.border_px)
+                  for _, kw in STEPS_OFF]
+        print(f"| {boxes} boxes | " + " | ".join(f"{c:,.0f}" for c in counts) + " |", flush=True)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=None, help="default benchmarks/results/scene.json")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="only the kernel's flops a sample with the scene's checks switched off one after "
+                    "another (self-collision, self-occlusion, the target as an obstacle): where the cost is")
     args = ap.parse_args(argv)
     args.json = args.json or results_path("scene", 1)
     dt = jnp.float32
     robot = jv.robots.crs_a465(dtype=dt)
     cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=dt)
     cfg = jv.PlanConfig(schemes=JOINT_SCHEMES, samples=256, max_frames=0)
+    if args.breakdown:
+        return _breakdown(robot, cam, cfg, dt)
     sc = direct_scenarios(robot, args.n, dtype=dt)
     work = args.n * 8 * len(JOINT_SCHEMES) * cfg.samples
     fn = lambda r, c, s: jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))(r, c, s, cfg)  # noqa: E731
