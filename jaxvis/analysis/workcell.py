@@ -12,8 +12,10 @@ no plan, which constraint stood in the way. ``check_plan`` answers both for one 
 * ``cause``: for a task without a plan, the constraint its *best* direct move breaks first
   (``FailureCause``): of every reachable goal branch and scheme, the path that fails least
   badly (the largest binding margin, ``scene.margins.binding``'s scale), and of that path the
-  first failing sample's constraint, or ``LIMITS`` where its only fault is the joint limits.
-  Where the ends fail, the end's constraint (``NOT_VISIBLE_AT_ENDS``: the image).
+  first failing sample's constraint, or ``LIMITS`` where its only fault is the joint limits
+  (``SELF_COLLISION`` apart from ``COLLISION`` where the arm's own parts give the clearance).
+  Where the ends fail, the end's constraint (``NOT_VISIBLE_AT_ENDS``: the image;
+  ``COLLISION_AT_ENDS``: collision, self-collision at an end included).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class FailureCause(enum.IntEnum):
     OCCLUSION = 2  # a sight line is blocked by an obstacle or the arm
     COLLISION = 3  # the arm or the camera comes closer than the clearance to an obstacle or the table
     LIMITS = 4  # the path is visible and clear but leaves the joint limits
+    SELF_COLLISION = 5  # two parts of the arm (or the camera and a link) come closer than the clearance
 
 
 class PlanCheck(NamedTuple):

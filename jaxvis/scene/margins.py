@@ -76,12 +76,14 @@ def map_samples(fn, xs, batch: int = SCENE_BATCH):
 
 
 class Cause(enum.IntEnum):
-    """Which constraint a path's first infeasible sample breaks (``NONE``: none)."""
+    """Which constraint a path's first infeasible sample breaks (``NONE``: none). The numbers
+    are ``analysis.workcell.FailureCause``'s (its 4, the joint limits, is no sample's)."""
 
     NONE = 0
     IMAGE = 1  # a target point leaves the image (minus the border)
     OCCLUSION = 2  # a sight line is blocked by an obstacle or the arm
     COLLISION = 3  # the arm or the camera comes closer than the clearance to an obstacle or the table
+    SELF_COLLISION = 5  # two parts of the arm (or the camera and a link) come closer than the clearance
 
 
 class View(NamedTuple):
@@ -145,13 +147,16 @@ def scenario_view(robot: Robot, scenario, T_base_obj: Array | None = None) -> Vi
 class Margins(NamedTuple):
     """The three margins at one configuration: ``image_px`` (least over the points, px),
     ``occlusion_m`` and ``clearance_m`` (m; ``inf`` without a scene), with ``vertex`` and
-    ``occluded_vertex`` the points that attain the first two (``-1`` where not computed)."""
+    ``occluded_vertex`` the points that attain the first two (``-1`` where not computed) and
+    ``self_collision`` whether a self-collision pair attains the clearance (not an obstacle, the
+    table or the target; ``False`` where not computed)."""
 
     image_px: Array
     occlusion_m: Array
     clearance_m: Array
     vertex: Array
     occluded_vertex: Array
+    self_collision: Array
 
 
 def _columns(points: list) -> tuple:
@@ -411,7 +416,7 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
         else:
             m, k = visibility.min_margin_at(robot, cam, view.image, q, border_px), jnp.int32(-1)
         inf = jnp.full((), jnp.inf, m.dtype)
-        return Margins(m, inf, inf, k, jnp.int32(-1))
+        return Margins(m, inf, inf, k, jnp.int32(-1), jnp.zeros((), bool))
     segs, T_0_cam = _fk(robot, view, q)
     T_cam_0 = se3.rt_inverse(T_0_cam)
     X, Y, Z = view.image[1]
@@ -421,12 +426,16 @@ def margins_at(robot: Robot, cam: Camera, view: View, q: Array, border_px, *, in
     else:
         image, vertex = functools.reduce(jnp.minimum, pixel), jnp.int32(-1)
     occ, clr, _, _, _, own = _workcell(robot, view, segs, T_0_cam)
-    clearance = jnp.min(clr) if own is None or own.shape[0] == 0 else jnp.minimum(jnp.min(clr), jnp.min(own))
+    own_min = None if own is None or own.shape[0] == 0 else jnp.min(own)
+    clearance = jnp.min(clr) if own_min is None else jnp.minimum(jnp.min(clr), own_min)
+    by_self = jnp.zeros((), bool)
     if indices:
         occlusion, occluded = _first_min(occ)
+        if own_min is not None:  # a tie reads as the obstacle's
+            by_self = own_min < jnp.min(clr)
     else:
         occlusion, occluded = jnp.min(occ), jnp.int32(-1)
-    return Margins(image, occlusion, clearance, vertex, occluded)
+    return Margins(image, occlusion, clearance, vertex, occluded, by_self)
 
 
 def binding(m: Margins) -> Array:
@@ -436,9 +445,11 @@ def binding(m: Margins) -> Array:
 
 def cause(m: Margins) -> Array:
     """The ``Cause`` of an infeasible configuration (``NONE`` where feasible); the image first,
-    then occlusion, then collision where several fail."""
+    then occlusion, then collision (a self-collision where a pair of the arm's own parts gives
+    the clearance, ``margins_at(..., indices=True)``) where several fail."""
+    hit = jnp.where(m.self_collision, Cause.SELF_COLLISION, Cause.COLLISION)
     return jnp.where(m.image_px < 0, Cause.IMAGE, jnp.where(
-        m.occlusion_m < 0, Cause.OCCLUSION, jnp.where(m.clearance_m < 0, Cause.COLLISION, Cause.NONE))).astype(jnp.int32)
+        m.occlusion_m < 0, Cause.OCCLUSION, jnp.where(m.clearance_m < 0, hit, Cause.NONE))).astype(jnp.int32)
 
 
 def min_margin_at(robot: Robot, cam: Camera, view: View, q: Array, border_px) -> Array:

@@ -141,7 +141,7 @@ def _post_stats(status, margin, post: dict) -> dict:
 
 _SCENE_COLUMNS = ("min_occlusion_m", "min_clearance_m", "failure_cause")
 #: The failure causes in the summary's order (``rows.SCENE_COLUMNS``' ``failure_cause``).
-CAUSES = ("image", "occlusion", "collision", "limits")
+CAUSES = ("image", "occlusion", "collision", "self_collision", "limits")
 
 
 def _scene_stats(status, scene: dict) -> dict:

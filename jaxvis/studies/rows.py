@@ -55,7 +55,8 @@ SCENE_COLUMNS = {
     "min_clearance_m": "least clearance margin along the plan, m (the arm and camera from the obstacles and the table, "
                        "less the configured clearance)",
     "failure_cause": "why a task has no plan: image, occlusion, collision (at the ends, or what the best direct move "
-                     "breaks first), limits (the best direct move leaves the joint limits); null: planned, NO_IK, INVALID",
+                     "breaks first), self_collision (the best direct move brings two parts of the arm too near), "
+                     "limits (the best direct move leaves the joint limits); null: planned, NO_IK, INVALID",
 }
 #: Columns added by ``certify=True`` (for the final plan: refined where ``refine=`` was given).
 CERTIFY_COLUMNS = {

@@ -64,6 +64,22 @@ def test_a_folded_elbow_names_the_self_collision_pair_that_binds():
     e = pairs[p][0] if p < len(pairs) else near_camera[p - len(pairs)]
     partners = cell.element_partners(robot, view, qs[i], e)
     assert (c["bodies"][1], pytest.approx(c["margin_m"], abs=1e-6)) in partners
+    # A study's failure cause reads it as a self-collision, not a collision with the cell.
+    m = jax.jit(lambda v, q: cell.margins_at(robot, cam, v, q, 0.0, indices=True))(view, jnp.asarray(qs[i]))
+    assert bool(m.self_collision) and float(m.clearance_m) == pytest.approx(ref[i, p], abs=1e-6)
+    one = jnp.ones((), m.clearance_m.dtype)
+    assert int(cell.cause(m._replace(image_px=one, occlusion_m=one))) == cell.Cause.SELF_COLLISION
+    # Along the path, with the image and the sight lines out of the way (a point 2 m ahead of the
+    # middle sample's camera, a border far outside the image, self-occlusion off), the first
+    # violation is the reference's first self-collision.
+    T_cam = np.asarray(jv.fk(robot, jnp.asarray(qs[len(qs) // 2]))) @ T_EE_CAM
+    ahead = (T_cam @ [0.0, 0.0, 2.0, 1.0])[:3] - T_BASE_OBJ[:3, 3]
+    apart = cell.prepare(robot, T_EE_CAM, T_BASE_OBJ, ahead[None],
+                         jv.Scene.create(target_is_obstacle=False, self_occlusion=False))
+    qj = jnp.asarray(qs)
+    pm = jax.jit(lambda v: cell.path_margins(robot, cam, v, lambda k: qj[k], CFG.samples, -1e7))(apart)
+    assert int(pm.cause) == cell.Cause.SELF_COLLISION and int(pm.vertex) == -1
+    assert int(pm.first_violation) == int(np.argmax(ref.min(axis=1) < 0))
     # Nothing else is near: no obstacle, and the table far below the base.
     assert float(np.min(clr)) > 0.1
     assert near["occlusion"]["point"] == 0 and near["occlusion"]["what"] == "the sight line to target point 0"
@@ -91,4 +107,8 @@ def test_an_obstacle_on_the_forearm_names_the_forearm():
     assert cell.element_bodies(robot, view)[c["element"]] == 3
     partners = cell.element_partners(robot, view, qs[0], c["element"])
     assert [n for n, _ in partners] == ["sphere 0", "the table"]
+    _, cam, _ = overhead_task(*DIRECT_CASE)
+    m = jax.jit(lambda v, q: cell.margins_at(robot, cam, v, q, 0.0, indices=True))(view, jnp.asarray(qs[0]))
+    one = jnp.ones((), m.clearance_m.dtype)
+    assert not bool(m.self_collision) and int(cell.cause(m._replace(image_px=one, occlusion_m=one))) == cell.Cause.COLLISION
     assert partners[0][1] == pytest.approx(ref, abs=1e-6) and partners[1][1] == np.inf

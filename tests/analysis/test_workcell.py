@@ -56,7 +56,7 @@ def test_scene_columns_follow_the_statuses(scene_study):
     failed = np.isin(st, ["NO_PATH_FOUND", "SERVO_FAILED", "WAYPOINTS_EXHAUSTED"])
     assert set(cause[failed]) <= {"image", "occlusion", "collision", "limits"}
     # The summary: the failures by cause, as counted from the rows.
-    assert s["failure_causes"] == {c: int(np.sum(cause == c)) for c in ("image", "occlusion", "collision", "limits")}
+    assert s["failure_causes"] == {c: int(np.sum(cause == c)) for c in ("image", "occlusion", "collision", "self_collision", "limits")}
     assert s["failures"] == int((~ok).sum())
     assert s["occlusion_m"]["min"] == pytest.approx(occ[ok].min())
     text = study.summary_markdown(s)
