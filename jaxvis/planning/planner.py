@@ -174,15 +174,18 @@ def waypoint_stage(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfi
     jac_norm = None
     if cfg.criterion == "min_jacobian":
         jac_norm = jax.vmap(lambda q: jnp.linalg.norm(jacobian(robot, q)))(q_path)
-    wp = split_recursively(q_path, segment_visible, cfg.max_depth, cfg.criterion, jac_norm)
+    # The last level's check is the final segments' reports, taken once (after compacting,
+    # the used segments are the distinct node pairs split_recursively would check).
+    wp = split_recursively(q_path, segment_visible, cfg.max_depth, cfg.criterion, jac_norm, final_check=False)
     nodes, count = compact(wp.nodes, wp.keep)
     q_nodes = q_path[nodes]
     reps = jax.vmap(report)(q_nodes[:-1], q_nodes[1:])
     used = jnp.arange(nodes.shape[0] - 1) < count - 1
+    all_ok = jnp.all(reps.passes | ~used)
     seg_margin = jnp.where(used, reps.min_margin, jnp.inf)
     duration = jnp.sum(jnp.where(used, reps.duration_s, 0.0))
     travel = jnp.sum(jnp.where(used, jnp.linalg.norm(q_nodes[1:] - q_nodes[:-1], axis=-1), 0.0))
-    return WaypointStage(res, wp.all_ok, b_end, q_nodes, count, seg_margin, duration, travel)
+    return WaypointStage(res, all_ok, b_end, q_nodes, count, seg_margin, duration, travel)
 
 
 def plan(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig) -> Plan:

@@ -56,7 +56,8 @@ class WaypointResult(NamedTuple):
     last, sorted, with repeats where a segment needed no split (``keep`` marks the first of each
     run); ``segment_ok`` ``(2**max_depth,)`` the final check of each node-to-node segment
     (zero-length ones pass); ``all_ok`` (); ``n_waypoints`` () interior waypoints used;
-    ``depth_used`` () levels that split something.
+    ``depth_used`` () levels that split something. (``segment_ok`` and ``all_ok`` are ``None``
+    where ``split_recursively`` was asked for no final check.)
     """
 
     nodes: Array
@@ -68,12 +69,15 @@ class WaypointResult(NamedTuple):
 
 
 def split_recursively(q_path: Array, segment_visible, max_depth: int = 3, criterion: str = "half_distance",
-                      jac_norm: Array | None = None) -> WaypointResult:
+                      jac_norm: Array | None = None, final_check: bool = True) -> WaypointResult:
     """Breadth-first recursive splitting of the path ``q_path`` ``(P, n)``.
 
     ``segment_visible(qa, qb) -> ()`` bool is the controller's check of one segment (it is
     vmapped over segments). ``max_depth`` is static. Segments that pass are carried as repeated
     nodes, so every level has a fixed shape: ``2**L + 1`` nodes at level ``L``.
+    ``final_check=False`` leaves out the check of the last level's segments (``segment_ok`` and
+    ``all_ok`` are ``None``): for a caller that evaluates the final segments anyway, each copy of
+    the check being a large part of the program.
     """
     if criterion not in CRITERIA:
         raise ValueError(f"criterion: expected one of {CRITERIA}, got {criterion!r}")
@@ -96,10 +100,11 @@ def split_recursively(q_path: Array, segment_visible, max_depth: int = 3, criter
         mid = jnp.where(split, m, a)
         nodes = jnp.concatenate([jnp.stack([a, mid], axis=1).reshape(-1), nodes[-1:]])
         depth_used = depth_used + jnp.any(split).astype(jnp.int32)
-    a, b = nodes[:-1], nodes[1:]
-    ok = check(a, b)
     keep = jnp.concatenate([jnp.array([True]), nodes[1:] != nodes[:-1]])
     n_wp = jnp.sum(keep.astype(jnp.int32)) - 2
+    if not final_check:
+        return WaypointResult(nodes, keep, None, None, n_wp, depth_used)
+    ok = check(nodes[:-1], nodes[1:])
     return WaypointResult(nodes, keep, ok, jnp.all(ok), n_wp, depth_used)
 
 
