@@ -480,39 +480,33 @@ class PathMargins(NamedTuple):
 
 
 def path_margins(robot: Robot, cam: Camera, view: View, q_at, S: int, border_px, valid: Array | None = None) -> PathMargins:
-    """``vision.visibility.path_margins`` with the scene's margins: the same single fused pass
-    over the ``S`` samples (block minima of the binding margin), then only the first failing
-    block re-evaluated for the first violation, its cause and point."""
+    """``vision.visibility.path_margins`` with the scene's margins: one pass over the ``S``
+    samples that keeps, per sample, the margins and which point and constraint attain them
+    (``margins_at(..., indices=True)``), so the first violation, its cause and point are read
+    from those arrays. (Re-evaluating the first failing block for them, as the image alone does,
+    put a second copy of the scene's kernel, the program's largest part, in every path check.)"""
     if view.scene is None:
         pm = visibility.path_margins(robot, cam, view.image, q_at, S, border_px, valid)
         inf = jnp.full((), jnp.inf, pm.min_margin.dtype)
         c = jnp.where(pm.first_violation >= 0, Cause.IMAGE, Cause.NONE).astype(jnp.int32)
         return PathMargins(pm.min_margin, pm.first_violation, pm.vertex, inf, inf, c)
-    B = visibility.block_size(S)
-    nb = S // B
     if valid is None:
         valid = jnp.ones((S,), bool)
     idx = jnp.arange(S, dtype=jnp.int32)
-    ms = map_samples(lambda i: margins_at(robot, cam, view, q_at(i), border_px), idx)
+    ms = map_samples(lambda i: margins_at(robot, cam, view, q_at(i), border_px, indices=True), idx)
     # Each array is read by its own reduction: computed once, in a loop of its own (rule 10).
     img = jnp.where(valid, materialize(ms.image_px), jnp.inf)
     occ = jnp.where(valid, materialize(ms.occlusion_m), jnp.inf)
     clr = jnp.where(valid, materialize(ms.clearance_m), jnp.inf)
-    bind = jnp.minimum(img, PX_PER_M * jnp.minimum(occ, clr))
-    m_block = jnp.min(bind.reshape(nb, B), axis=1)
-    kb = jnp.argmax(m_block < 0).astype(jnp.int32)
-    found = m_block[kb] < 0
-    idx_b = kb * B + jnp.arange(B, dtype=jnp.int32)
-    valid_b = jax.lax.dynamic_slice(valid, (kb * B,), (B,))
-    mb = jax.vmap(lambda i: margins_at(robot, cam, view, q_at(i), border_px, indices=True))(idx_b)
-    bad = (binding(mb) < 0) & valid_b
-    k_in = jnp.argmax(bad).astype(jnp.int32)
-    at = jax.tree_util.tree_map(lambda x: x[k_in], mb)
+    bad = jnp.minimum(img, PX_PER_M * jnp.minimum(occ, clr)) < 0
+    k = jnp.argmax(bad).astype(jnp.int32)
+    found = bad[k]
+    at = Margins(img[k], occ[k], clr[k], ms.vertex[k], ms.occluded_vertex[k], ms.self_collision[k])
     why = cause(at)
     vertex = jnp.where(why == Cause.IMAGE, at.vertex, jnp.where(why == Cause.OCCLUSION, at.occluded_vertex, -1))
     return PathMargins(
         min_margin=jnp.min(img),
-        first_violation=jnp.where(found, kb * B + k_in, -1),
+        first_violation=jnp.where(found, k, -1),
         vertex=jnp.where(found, vertex, -1).astype(jnp.int32),
         min_occlusion_m=jnp.min(occ),
         min_clearance_m=jnp.min(clr),

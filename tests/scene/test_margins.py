@@ -248,7 +248,10 @@ def test_margins_have_finite_gradients():
 @pytest.fixture(scope="module")
 def planner():
     robot, cam, _ = overhead_task(*DIRECT_CASE)
-    cfg = jv.PlanConfig()
+    # The planner tests' sampling (tests/planning/test_planner.py): no frame check, 64 dense samples.
+    # The default's frame check is a second copy of the scene's kernel in every stage, and it made
+    # this planner's float64 compile the suite's longest (18 min on 2 cores beside another worker).
+    cfg = jv.PlanConfig(samples=64, max_frames=0)
     return robot, cam, cfg, jax.jit(lambda sc: jv.plan(robot, cam, sc, cfg))
 
 
