@@ -26,11 +26,16 @@ jax.config.update("jax_compilation_cache_dir", COMPILE_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
+import ctypes  # noqa: E402
+import ctypes.util  # noqa: E402
+import gc  # noqa: E402
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
 import jaxvis as jv  # noqa: E402
+from jaxvis.batch.pool import forget_built  # noqa: E402
 
 # JIT compilation makes the first example slow, so no per-example deadline. Set
 # JAXVIS_HYPOTHESIS_PROFILE=thorough to explore many more examples.
@@ -44,6 +49,23 @@ settings.load_profile(os.environ.get("JAXVIS_HYPOTHESIS_PROFILE", "fast"))
 
 
 # --------------------------------------------------------------------------- fixtures
+
+
+_LIBC = ctypes.CDLL(ctypes.util.find_library("c")) if ctypes.util.find_library("c") else None
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_programs():
+    """After each test file, its programs go: a worker runs a few dozen files, and the
+    executables they compiled (a scene planner's are hundreds of MB, plus the compiler's freed
+    arenas) otherwise stay to the end; a CI worker died late in a run with the machine's memory
+    near full. A later file that needs one loads it from the session's compilation cache."""
+    yield
+    forget_built()
+    jax.clear_caches()
+    gc.collect()
+    if _LIBC is not None and hasattr(_LIBC, "malloc_trim"):  # glibc: give freed arenas back
+        _LIBC.malloc_trim(0)
 
 
 @pytest.fixture(scope="session")

@@ -9,6 +9,8 @@ program partitioned over several devices is compiled differently and rounds diff
 
 from __future__ import annotations
 
+import collections
+
 import jax
 import numpy as np
 
@@ -77,18 +79,34 @@ def _in_dtype(tree, dt):
     return jax.tree_util.tree_map(one, tree)
 
 
-_BUILT: dict = {}
+#: Programs kept by ``built_once``: each holds its executables (a scene planner's are hundreds
+#: of MB), so a long session sweeping static settings (schemes, samples, scene sizes) keeps the
+#: most recently used ones, not all it ever built.
+BUILT_MAX = 16
+_BUILT: collections.OrderedDict = collections.OrderedDict()
 
 
 def built_once(key, build):
     """``build()`` the first time ``key`` is asked for, the same object after: the one cache of
     jitted programs. Batch programs are keyed by the tree structure of their static settings
     (``jax.tree_util.tree_structure``), so repeated calls, and sweeps of traced numbers, reuse
-    the functions and so their executables."""
+    the functions and so their executables. The ``BUILT_MAX`` most recently used are kept; an
+    older one is built again when asked for (its executables then come from the compilation
+    cache where one is on, ``batch.compile_cache``)."""
     hit = _BUILT.get(key)
     if hit is None:
         hit = _BUILT[key] = build()
+        while len(_BUILT) > BUILT_MAX:
+            _BUILT.popitem(last=False)
+    else:
+        _BUILT.move_to_end(key)
     return hit
+
+
+def forget_built() -> None:
+    """Drop every program ``built_once`` keeps (and so their executables, once nothing else
+    holds them)."""
+    _BUILT.clear()
 
 
 class Pool:
