@@ -99,8 +99,10 @@ def ends_status(robot: Robot, cam: Camera, scenario: Scenario, border_px, direct
     if scenario.scene is None:
         return jnp.where(image, Status.NOT_VISIBLE_AT_ENDS, -1).astype(jnp.int32)
     view = cell.scenario_view(robot, scenario)
-    m0 = cell.margins_at(robot, cam, view, jnp.asarray(scenario.q_initial), border_px)
-    mg = jax.vmap(lambda q: cell.margins_at(robot, cam, view, q, border_px))(direct.q_goal)
+    # The start and the goal branches in one batch: one copy of the scene's kernel to compile.
+    q_ends = jnp.concatenate([jnp.asarray(scenario.q_initial)[None], direct.q_goal])
+    m = jax.vmap(lambda q: cell.margins_at(robot, cam, view, q, border_px))(q_ends)
+    m0, mg = jax.tree_util.tree_map(lambda x: x[0], m), jax.tree_util.tree_map(lambda x: x[1:], m)
     valid = direct.branch_valid
     ok_g = valid & (mg.occlusion_m >= 0) & (mg.clearance_m >= 0)
     goal_bad = jnp.any(valid) & ~jnp.any(ok_g)

@@ -259,8 +259,9 @@ def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     (both symmetric)."""
     rc = cfg.roadmap
     dt, n = q0.dtype, q0.shape[0]
-    servo_ok = within_limits(robot, q_servo) & jax.vmap(
-        lambda q: cell.min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
+    servo_ok = within_limits(robot, q_servo)
+    if view.scene is None:  # (with a scene, every candidate's check below covers the servo's too)
+        servo_ok = servo_ok & jax.vmap(lambda q: cell.min_margin_at(robot, cam, view, q, cfg.border_px) >= 0)(q_servo)
     q_cand = jnp.concatenate([sol_q.reshape(-1, n), q_servo])
     ok_cand = jnp.concatenate([(sol_valid & seen[:, None]).reshape(-1), servo_ok])
     ok_cand = ok_cand & jnp.all(jnp.isfinite(q_cand), axis=-1)
@@ -343,8 +344,11 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
         # A sight line's shadow is narrow: an edge's coarse check can step over it, and the path's
         # final check then refuses the whole path. So the path's edges are checked again at the
         # pair check's density, those that fail leave the graph, and the search runs again.
+        # The rounds are a loop, not unrolled: the scene's kernel is the program's largest part,
+        # and each unrolled round was a copy of it (and of the search) to compile.
         S = max(cfg.samples // PAIR_DIV, cfg.roadmap.edge_samples)
-        for _ in range(LAZY_ROUNDS):
+
+        def lazy_round(_, W):
             pred, t, _ = search(W)
             walk = [t]
             for _ in range(LAZY_EDGES):
@@ -352,8 +356,10 @@ def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
             b, a = jnp.stack(walk[:-1]), jnp.stack(walk[1:])  # edges a -> b, goal first
             ok = _segments_check(robot, cam, view, cfg, q_nodes[a], q_nodes[b], S) | (a == b)
             W = W.at[a, b].set(jnp.where(ok, W[a, b], jnp.inf))
-            W = W.at[b, a].set(jnp.where(ok, W[b, a], jnp.inf))
-            A = A & jnp.isfinite(W)
+            return W.at[b, a].set(jnp.where(ok, W[b, a], jnp.inf))
+
+        W = jax.lax.fori_loop(0, LAZY_ROUNDS, lazy_round, W)
+        A = A & jnp.isfinite(W)
     pred, t, connected = search(W)
     # Walk back from the goal (at most V nodes), then keep ``path_nodes`` of the path's nodes,
     # evenly spaced along it, for the shortcut (their pairs are checked, not only neighbours).

@@ -71,8 +71,20 @@ SCENE_BATCH = 8
 
 def map_samples(fn, xs, batch: int = SCENE_BATCH):
     """``fn`` over the leading axis of ``xs`` in sequential batches of ``batch`` (``vmap``
-    inside a batch): the scene's per-sample work with bounded memory."""
-    return jax.lax.map(fn, xs, batch_size=batch)
+    inside a batch): the scene's per-sample work with bounded memory.
+
+    A length that is not a multiple of ``batch`` is padded with its last element (whose
+    results are dropped): ``lax.map`` would run the remainder as a ``vmap`` of its own, a second
+    copy of ``fn`` (the scene's kernel, the planner's largest part) in the program to compile.
+    """
+    n = jax.tree_util.tree_leaves(xs)[0].shape[0]
+    if n <= batch:  # one batch
+        return jax.vmap(fn)(xs)
+    pad = -n % batch
+    if not pad:
+        return jax.lax.map(fn, xs, batch_size=batch)
+    xs = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad,) + x.shape[1:])]), xs)
+    return jax.tree_util.tree_map(lambda y: y[:n], jax.lax.map(fn, xs, batch_size=batch))
 
 
 class Cause(enum.IntEnum):
