@@ -16,6 +16,8 @@ import pytest
 from helpers import DIRECT_CASE, P_OBJ, WAYPOINT_CASE, np_workcell_margins, overhead_task, random_q
 
 import jaxvis as jv
+from jaxvis.batch.plan import plan_batch
+from jaxvis.batch.pool import BLOCK
 from jaxvis.planning.direct import evaluate_path, segment
 from jaxvis.scene import margins as cell
 
@@ -242,7 +244,7 @@ def test_margins_have_finite_gradients():
 
 
 # --------------------------------------------------------------------------- the planner
-# (End to end: the planner with a scene compiles for minutes in float64, so the full suite's.)
+# (End to end: the planner with a scene compiles for minutes, so the full suite's.)
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +254,14 @@ def planner():
     # The default's frame check is a second copy of the scene's kernel in every stage, and it made
     # this planner's float64 compile the suite's longest (18 min on 2 cores beside another worker).
     cfg = jv.PlanConfig(samples=64, max_frames=0)
-    return robot, cam, cfg, jax.jit(lambda sc: jv.plan(robot, cam, sc, cfg))
+
+    def plan(sc):
+        # ``plan_batch`` (a batch of one): it compiles the stages a task reaches, where
+        # ``jit(plan)`` is every stage, the completion's included, in one program.
+        scs = jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], sc)
+        return jax.tree_util.tree_map(lambda x: x[0], plan_batch(robot, cam, scs, cfg, chunk=BLOCK))
+
+    return robot, cam, cfg, plan
 
 
 def _hiding_box(robot, cfg, sc, plain, size=0.03, frac=0.6):
