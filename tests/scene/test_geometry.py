@@ -17,6 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import (
+    _np_least,
+    np_random_transform,
     ref_box_box,
     ref_box_edges,
     ref_box_sd,
@@ -27,6 +29,7 @@ from helpers import (
 
 from jaxvis import scene
 from jaxvis.scene import geometry
+from jaxvis.scene.scene import FAR_M
 
 #: Each kernel and the names of its arguments in the shared input dicts.
 KERNELS = {
@@ -525,3 +528,32 @@ def test_box_box_float32_within_rounding_of_float64(box_pairs):
     # Edges within sqrt(eps) rad of parallel get no axis of their own: off by at most ~sqrt(eps)
     # times the boxes' size (geometry._box_sat), and never on the unsafe side by more.
     np.testing.assert_allclose(got32[~generic], got64[~generic], rtol=0, atol=3e-4)
+
+
+# --------------------------------------------------------------------------- a scene's margins
+
+
+def test_scene_segment_and_capsule_margins_match_the_reference():
+    """``scene.segment_margin`` (the least over a scene's boxes, spheres and capsules) and
+    ``scene.capsule_margin`` (less the radius, and the table top) against the per-obstacle
+    float64 references; an empty scene gives ``FAR_M``, and the table alone below it."""
+    rng = np.random.default_rng(11)
+    cell = scene.Scene.create(
+        boxes=[(np_random_transform(rng, 0.3), rng.uniform(0.05, 0.3, 3)) for _ in range(3)],
+        spheres=[(rng.uniform(-0.3, 0.3, 3), 0.08)],
+        capsules=[(rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.3, 0.3, 3), 0.05)],
+        table_z=-0.35, dtype=np.float64)
+    K, radius = 200, 0.04
+    a, b = rng.uniform(-0.5, 0.5, (K, 3)), rng.uniform(-0.5, 0.5, (K, 3))
+    seg = np.asarray(jax.jit(jax.vmap(scene.segment_margin, in_axes=(None, 0, 0)))(cell, a, b))
+    want = _np_least(a, b, cell, 0.0, 2001)
+    assert 0.2 < np.mean(want < 0) < 0.8  # segments through obstacles and clear of them
+    np.testing.assert_allclose(seg, want, rtol=0, atol=1e-12)
+    cap = np.asarray(jax.jit(jax.vmap(scene.capsule_margin, in_axes=(None, 0, 0, None)))(cell, a, b, radius))
+    table = np.minimum(a[:, 2], b[:, 2]) - radius - (-0.35)
+    assert np.any(table < want - radius)  # the table binds for some
+    np.testing.assert_allclose(cap, np.minimum(want - radius, table), rtol=0, atol=1e-12)
+    empty = scene.Scene.create(dtype=np.float64)
+    assert float(scene.segment_margin(empty, a[0], b[0])) == FAR_M
+    bare_table = scene.Scene.create(table_z=-0.35, dtype=np.float64)
+    assert float(scene.capsule_margin(bare_table, a[0], b[0], radius)) == pytest.approx(table[0], abs=1e-15)
