@@ -38,6 +38,11 @@ if TYPE_CHECKING:
     from jaxvis.kinematics.ik import NumericIK
 
 CONVENTIONS = ("standard", "modified", "chain")
+#: Capsule radius (m) of every link of an arm that carries none (``Robot.link_radius_m`` is
+#: ``None``: a user's DH table, a URDF without collision shapes), and of a URDF body whose
+#: collision shapes are meshes: the catalogue's smallest arm's; set it per link on the robot or
+#: in ``Scene.create``.
+LINK_RADIUS_M = 0.045
 
 
 @partial(
@@ -58,7 +63,7 @@ class Robot:
 
     ``link_radius_m`` ``(n,)`` m or ``None``: the radius of the capsules that stand for each
     link's body (body ``k`` is the link joint ``k`` moves; ``jaxvis.scene.body``), from the
-    catalogue or set by the user; ``None``: ``scene.body.LINK_RADIUS_M`` on every link. A
+    catalogue, a URDF's collision shapes or the user; ``None``: ``LINK_RADIUS_M`` on every link. A
     ``Scene`` may override it.
 
     ``numeric_ik`` (static): ``None`` solves IK in closed form where the static structure has
@@ -188,12 +193,17 @@ class Robot:
         next joint's origin (those after the last moving joint into ``T_tool``, before a given
         ``T_tool``); revolute joints keep their ``<limit>`` (lower, upper, velocity), continuous
         ones get ``[-2 pi, 2 pi]`` (two turns, like a UR arm's wrists) and their velocity limit.
-        URDF has no accelerations: ``qdd_max`` defaults to ``inf``. Prismatic, planar and
+        URDF has no accelerations: ``qdd_max`` defaults to ``inf``. ``link_radius_m`` defaults to
+        the radii of the links' ``<collision>`` cylinders, capsules, spheres and boxes
+        (``urdf.collision_radius``; ``LINK_RADIUS_M`` for a body with meshes alone, ``None`` if
+        no body has a primitive shape). Prismatic, planar and
         floating joints, mimic joints, a missing link or a malformed element raise
         ``ValueError`` naming the element (``jaxvis.kinematics.urdf``).
         """
         ch = urdf.read_chain(source, base_link, tip_link)
         T_tail = ch.T_tip if T_tool is None else ch.T_tip @ se3.check_transform("T_tool", T_tool)
+        if link_radius_m is None and ch.link_radius_m is not None:  # the file's collision shapes
+            link_radius_m = np.where(np.isnan(ch.link_radius_m), LINK_RADIUS_M, ch.link_radius_m)
         return Robot.from_chain(ch.T_joint, ch.axis, qlim=ch.qlim, qd_max=ch.qd_max, qdd_max=qdd_max,
                                 T_base=T_base, T_tool=T_tail, name=name or ch.name, dtype=dtype,
                                 link_radius_m=link_radius_m)

@@ -4,8 +4,12 @@ URDF is XML (the ROS robot description format): ``<link name>`` elements and ``<
 type>`` elements with ``<parent link>``, ``<child link>``, ``<origin xyz rpy>`` (the child
 joint frame in the parent link's frame; ``rpy`` fixed-axis roll, pitch, yaw, so ``R = Rz(y)
 Ry(p) Rx(r)``), ``<axis xyz>`` (default ``1 0 0``) and ``<limit lower upper velocity>``. The
-standard library's parser reads it; everything else in the file (visuals, inertias,
-transmissions, gazebo tags) is ignored. Errors name the element and what is wrong with it.
+standard library's parser reads it. A link's ``<collision>`` primitives (``cylinder``,
+``capsule`` and ``sphere`` radii; a ``box``'s half diagonal across its two shorter sides) give
+the radius of the capsule that stands for its body (``Chain.link_radius_m``; a mesh says
+nothing here, and the shapes' placement is not read: jaxvis's capsules run joint to joint).
+Everything else in the file (visuals, inertias, transmissions, gazebo tags) is ignored.
+Errors name the element and what is wrong with it.
 """
 
 from __future__ import annotations
@@ -31,17 +35,51 @@ class Chain(NamedTuple):
     qlim: np.ndarray  # (n, 2)
     qd_max: np.ndarray  # (n,), inf where the file gives none
     T_tip: np.ndarray  # (4, 4) tip link in the last joint's frame (the fixed joints after it)
+    # (n,) m: per moving joint, the capsule radius of the links it moves (its child and what
+    # fixed joints attach to it, up to the next moving joint; ``collision_radius``), NaN for a
+    # body without primitive shapes; ``None`` where no body has any.
+    link_radius_m: np.ndarray | None = None
 
 
-def _numbers(joint: str, el, attr: str, default: str, count: int) -> np.ndarray:
+def _numbers(joint: str, el, attr: str, default: str, count: int, what: str = "joint") -> np.ndarray:
     text = default if el is None else el.get(attr, default)
     try:
         vals = np.array([float(x) for x in text.split()])
     except ValueError:
-        raise ValueError(f"joint {joint!r}: <{el.tag} {attr}={text!r}> must be {count} numbers") from None
+        raise ValueError(f"{what} {joint!r}: <{el.tag} {attr}={text!r}> must be {count} numbers") from None
     if vals.shape != (count,) or not np.isfinite(vals).all():
-        raise ValueError(f"joint {joint!r}: <{el.tag} {attr}={text!r}> must be {count} finite numbers")
+        raise ValueError(f"{what} {joint!r}: <{el.tag} {attr}={text!r}> must be {count} finite numbers")
     return vals
+
+
+def collision_radius(link) -> float | None:
+    """The radius (m) of a capsule around the ``<link>`` element's primitive collision shapes
+    (the largest over them), or ``None`` where it has none (no ``<collision>``, or meshes)."""
+    name, radius = link.get("name"), None
+    for k, col in enumerate(link.findall("collision")):
+        geo = col.find("geometry")
+        shapes = [] if geo is None else list(geo)
+        if len(shapes) != 1:
+            raise ValueError(f"link {name!r}: <collision> {k} needs one shape in its <geometry>, got {len(shapes)}")
+        shape = shapes[0]
+        if shape.tag in ("cylinder", "capsule", "sphere"):
+            if shape.get("radius") is None:
+                raise ValueError(f"link {name!r}: <{shape.tag}> in <collision> {k} has no radius")
+            r = _numbers(name, shape, "radius", "", 1, "link")[0]
+        elif shape.tag == "box":
+            if shape.get("size") is None:
+                raise ValueError(f"link {name!r}: <box> in <collision> {k} has no size")
+            a, b, _ = np.sort(_numbers(name, shape, "size", "", 3, "link"))
+            r = float(np.hypot(a, b)) / 2
+        elif shape.tag == "mesh":
+            continue
+        else:
+            raise ValueError(f"link {name!r}: <{shape.tag}> in <collision> {k} is no URDF shape "
+                             "(box, cylinder, sphere, capsule or mesh)")
+        if not r > 0:
+            raise ValueError(f"link {name!r}: <{shape.tag}> in <collision> {k}: the radius must be positive, got {r:g}")
+        radius = r if radius is None else max(radius, r)
+    return radius
 
 
 def origin_transform(xyz, rpy) -> np.ndarray:
@@ -76,12 +114,13 @@ def _parse(source) -> ET.Element:
 def read_chain(source, base_link: str | None = None, tip_link: str | None = None) -> Chain:
     """The chain from ``base_link`` to ``tip_link`` of the URDF ``source`` (a path or XML text)."""
     root = _parse(source)
-    links = []
+    links, link_el = [], {}
     for el in root.findall("link"):
         name = el.get("name")
         if not name:
             raise ValueError("urdf: a <link> has no name")
         links.append(name)
+        link_el[name] = el
     if not links:
         raise ValueError("urdf: no <link> elements")
     joints, parent_of = {}, {}  # joint name -> element; child link -> joint name
@@ -126,11 +165,14 @@ def read_chain(source, base_link: str | None = None, tip_link: str | None = None
         link = joints[parent_of[link]].find("parent").get("link")
     path.reverse()
 
-    names, T_joint, axes, qlim, qd = [], [], [], [], []
+    names, T_joint, axes, qlim, qd, radii = [], [], [], [], [], []
     pending = np.eye(4)  # fixed joints since the last moving one
     for jn in path:
         el = joints[jn]
         kind = el.get("type")
+        r = collision_radius(link_el[el.find("child").get("link")])
+        if kind == "fixed" and names and r is not None:  # a link fixed to the last moving body
+            radii[-1] = r if np.isnan(radii[-1]) else max(radii[-1], r)
         if el.find("mimic") is not None:
             raise ValueError(f"joint {jn!r}: <mimic> joints are not supported (each joint must move on its own)")
         org = el.find("origin")
@@ -161,8 +203,10 @@ def read_chain(source, base_link: str | None = None, tip_link: str | None = None
         axes.append(ax / np.linalg.norm(ax))
         qlim.append((lo, hi))
         qd.append(vel)
+        radii.append(np.nan if r is None else r)
         pending = np.eye(4)
     if not names:
         raise ValueError(f"urdf: no revolute or continuous joint between {base_link!r} and {tip_link!r}")
+    radii = np.array(radii)
     return Chain(root.get("name", "robot"), tuple(names), np.array(T_joint), np.array(axes), np.array(qlim),
-                 np.array(qd), pending)
+                 np.array(qd), pending, None if np.isnan(radii).all() else radii)

@@ -21,12 +21,8 @@ import jax.numpy as jnp
 
 from jaxvis._xla import ident, sincos
 from jaxvis.kinematics import se3
-from jaxvis.kinematics.robot import Robot, axis_entries, joint_step
+from jaxvis.kinematics.robot import LINK_RADIUS_M, Robot, axis_entries, joint_step
 
-#: Capsule radius (m) of every link of an arm that carries none (``Robot.link_radius_m`` is
-#: ``None``: a user's DH table or URDF): the catalogue's smallest arm's; set it per link on the
-#: robot or in ``Scene.create``.
-LINK_RADIUS_M = 0.045
 #: Default camera body (m), a box: width (x), height (y) and length behind the optical centre
 #: (-z) of an industrial machine-vision camera with its lens.
 CAMERA_SIZE_M = (0.06, 0.06, 0.10)

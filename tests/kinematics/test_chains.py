@@ -8,6 +8,7 @@ Every FK and Jacobian is compared with the float64 numpy chain of ``helpers.np_d
 from __future__ import annotations
 
 import pathlib
+import xml.etree.ElementTree as ET
 
 import jax
 import jax.numpy as jnp
@@ -199,6 +200,66 @@ MALFORMED = [
      '</joint></robot>', "no revolute or continuous joint"),
     ('<robot><link name="a"/><link name="b"/></robot>', "2 root links"),
 ]
+
+
+def _collision(*shapes) -> str:
+    return "".join(f"<collision><origin xyz='0 0 0.1'/><geometry>{g}</geometry></collision>" for g in shapes)
+
+
+def _shaped_urdf(shapes: dict) -> str:
+    """The UR5e's file with ``<collision>`` shapes on the named links (a tool link fixed to the
+    flange among them)."""
+    text = (DATA / "ur5e.urdf").read_text()
+    for link, geo in shapes.items():
+        text = text.replace(f'<link name="{link}"/>', f'<link name="{link}">{_collision(*geo)}</link>')
+    return text
+
+
+def test_urdf_collision_shapes_give_the_link_radii():
+    """Body k (the links joint k moves, with those fixed to them) gets the largest radius of its
+    links' primitive shapes; a body of meshes alone the default; no shapes at all: ``None``."""
+    root = ET.fromstring((DATA / "ur5e.urdf").read_text())
+    links = [el.get("name") for el in root.iter("link")]
+    child = {el.get("name"): el.find("child").get("link") for el in root.iter("joint")}
+    chain = jv.kinematics.urdf.read_chain((DATA / "ur5e.urdf").read_text())
+    bodies = [child[j] for j in chain.joint_names]  # each moving joint's child link
+    tip = links[-1]
+    assert tip not in bodies  # the flange, fixed to body 6
+    text = _shaped_urdf({
+        bodies[0]: ['<cylinder radius="0.075" length="0.2"/>'],
+        bodies[1]: ['<cylinder radius="0.06" length="0.4"/>', '<sphere radius="0.08"/>'],  # the largest: 0.08
+        bodies[2]: ['<box size="0.5 0.06 0.08"/>'],  # the half diagonal across 0.06 x 0.08: 0.05
+        bodies[3]: ['<mesh filename="package://x/wrist1.stl"/>'],  # a mesh alone: the default
+        bodies[4]: ['<capsule radius="0.045" length="0.1"/>'],
+        bodies[5]: ['<sphere radius="0.04"/>'],
+        tip: ['<box size="0.1 0.1 0.1"/>'],  # a tool on body 6: sqrt(2) 0.05
+        links[0]: ['<cylinder radius="0.2" length="0.1"/>'],  # the base moves with no joint: not a body
+    })
+    r = jv.Robot.from_urdf(text)
+    want = [0.075, 0.08, 0.05, jv.kinematics.robot.LINK_RADIUS_M, 0.045, np.hypot(0.1, 0.1) / 2]
+    np.testing.assert_allclose(np.asarray(r.link_radius_m), want, rtol=0, atol=1e-15)
+    # The arm's body reads them: the scene's capsules are these radii.
+    np.testing.assert_allclose(np.asarray(jv.scene.body.link_radii(r)), want, atol=1e-15)
+    # The user's radii win; a file without primitive shapes gives none (the default on every link).
+    np.testing.assert_allclose(np.asarray(jv.Robot.from_urdf(text, link_radius_m=0.05).link_radius_m), 0.05)
+    assert jv.Robot.from_urdf(_shaped_urdf({bodies[2]: ['<mesh filename="a.stl"/>']})).link_radius_m is None
+    # A closed-form arm made from the file keeps them.
+    np.testing.assert_allclose(np.asarray(jv.prefer_closed_form(r).link_radius_m), want, atol=1e-15)
+
+
+@pytest.mark.parametrize("geo, message", [
+    ('<cylinder length="0.2"/>', "link 'L': <cylinder> in <collision> 0 has no radius"),
+    ('<sphere radius="-0.1"/>', "link 'L': <sphere> in <collision> 0: the radius must be positive"),
+    ('<sphere radius="wide"/>', "link 'L': <sphere radius='wide'> must be 1 numbers"),
+    ('<box size="0.1 0.2"/>', "link 'L': <box size='0.1 0.2'> must be 3 finite numbers"),
+    ('<cone radius="0.1"/>', "link 'L': <cone> in <collision> 0 is no URDF shape"),
+    ('', "link 'L': <collision> 0 needs one shape in its <geometry>, got 0"),
+])
+def test_malformed_collision_shapes_name_the_link(geo, message):
+    text = ('<robot name="x"><link name="a"/><link name="L">' + _collision(geo) + '</link>'
+            '<joint name="j" type="continuous"><parent link="a"/><child link="L"/></joint></robot>')
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        jv.Robot.from_urdf(text)
 
 
 @pytest.mark.parametrize("text, message", MALFORMED)
