@@ -9,7 +9,7 @@ around each task's target.
     distance_m = [0.18, 0.40]          # horizontal distance of a box's centre from the target's centre
     footprint_m = [0.04, 0.12]         # each side of a box's footprint
     height_m = [0.05, 0.35]            # a box's height (it stands on the table)
-    link_radius_m = "arm"              # the arm's body (jaxvis.Scene): "arm" (the catalogue's), one radius, or one per joint
+    link_radius_m = "arm"              # the arm's body (jaxvis.Scene): "arm" (the catalogue's, or a URDF's collision shapes), one radius, or one per joint
     camera_size_m = [0.06, 0.06, 0.10]
     clearance_m = 0.0
     self_occlusion = true
