@@ -181,8 +181,9 @@ def _servo_poses(servo_q, steps_used, M: int):
 
 def _branch_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q_servo, sol_q, sol_valid):
     """Branch-aware waypoints' graph: layers of the servo poses' IK branches between the start
-    and the goal branches; returns ``(path (M + 2, n), count, goal branch, chained, nodes, edges,
-    path waypoints)``."""
+    and the goal branches. Returns its edges ``qa, qb`` ``(E, n)`` and ``chain(edge_ok (E,))``,
+    which gives ``(path (M + 2, n), count, goal branch, chained, nodes, edges, path waypoints)``
+    from their check (``complete`` checks both stages' edges in one call)."""
     n = q0.shape[0]
     M, B = sol_q.shape[:2]  # B: the IK's branch count (8 for the closed forms)
     # The servo poses' camera poses see the target (the image alone: the scene depends on the
@@ -192,7 +193,12 @@ def _branch_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q
     layers_ok = jnp.concatenate([(jnp.arange(B) == 0)[None], sol_valid & seen[:, None], direct.branch_valid[None]])
     qa = jnp.broadcast_to(layers_q[:-1, :, None], (M + 1, B, B, n)).reshape(-1, n)
     qb = jnp.broadcast_to(layers_q[1:, None, :], (M + 1, B, B, n)).reshape(-1, n)
-    edge_ok = _segments_check(robot, cam, view, cfg, qa, qb, cfg.roadmap.edge_samples)
+    return qa, qb, lambda edge_ok: _branch_chain(q0, layers_q, layers_ok, edge_ok)
+
+
+def _branch_chain(q0, layers_q, layers_ok, edge_ok):
+    """``_branch_graph``'s least-travel chain through the layers, from its edges' check."""
+    M, B = layers_q.shape[0] - 2, layers_q.shape[1]
     edge_ok = edge_ok.reshape(M + 1, B, B) & layers_ok[:-1, :, None] & layers_ok[1:, None, :]
     w = jnp.where(edge_ok, jnp.linalg.norm(layers_q[1:, None] - layers_q[:-1, :, None], axis=-1), jnp.inf)
     cost = jnp.where(jnp.arange(B) == 0, 0.0, jnp.inf).astype(q0.dtype)
@@ -257,6 +263,13 @@ def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     valid (V,), A (V, V) the edges that passed, W (V, V))``: node 0 the start, nodes ``1 .. B``
     the goal's IK branches, ``W`` the joint travel of each edge in ``A``, ``inf`` elsewhere
     (both symmetric)."""
+    qa, qb, graph = _roadmap_edge_list(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q, sol_valid, q_servo)
+    return graph(_segments_check(robot, cam, view, cfg, qa, qb, cfg.roadmap.edge_samples))
+
+
+def _roadmap_edge_list(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, k_pick, seen, sol_q, sol_valid,
+                       q_servo):
+    """``_roadmap_edges`` before the edges' check: ``(qa, qb (E, n), graph(ok (E,)))``."""
     rc = cfg.roadmap
     dt, n = q0.dtype, q0.shape[0]
     servo_ok = within_limits(robot, q_servo)
@@ -291,11 +304,14 @@ def _roadmap_edges(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, 
     E = (3 * src.shape[0]) // 4
     _, flat = jax.lax.top_k(jnp.where(upper, -D, -jnp.inf).reshape(-1), E)
     ea, eb = flat // V, flat % V
-    ok = _segments_check(robot, cam, view, cfg, q_nodes[ea], q_nodes[eb], rc.edge_samples)
-    ok = ok & upper[ea, eb]
-    A = jnp.zeros((V, V), bool).at[ea, eb].set(ok)
-    A = A | A.T  # joint-space segments are checked one way and used both ways
-    return q_nodes, valid, A, jnp.where(A, D, jnp.inf)
+
+    def graph(ok):
+        ok = ok & upper[ea, eb]
+        A = jnp.zeros((V, V), bool).at[ea, eb].set(ok)
+        A = A | A.T  # joint-space segments are checked one way and used both ways
+        return q_nodes, valid, A, jnp.where(A, D, jnp.inf)
+
+    return q_nodes[ea], q_nodes[eb], graph
 
 
 #: With a scene: the binding margin (px, or mm of scene margin) a coarse edge check requires.
@@ -326,12 +342,11 @@ def shortest_path(W: Array) -> tuple[Array, Array]:
     return dist, jnp.argmin(dist[:, None] + W, axis=0).astype(jnp.int32)
 
 
-def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, k_pick, seen, sol_q, sol_valid,
-                   q_servo):
-    """The roadmap's graph and its shortest path (see ``roadmap``); returns ``(path
-    (path_nodes, n), count, goal branch, connected, nodes, edges, path waypoints)``."""
+def _roadmap_graph(robot, cam, view, cfg: PlanConfig, q0, direct: DirectResult, q_nodes, valid, A, W):
+    """The shortest path on the roadmap's checked graph (``_roadmap_edges``' ``q_nodes, valid,
+    A, W``; see ``roadmap``); returns ``(path (path_nodes, n), count, goal branch, connected,
+    nodes, edges, path waypoints)``."""
     dt = q0.dtype
-    q_nodes, valid, A, W = _roadmap_edges(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q, sol_valid, q_servo)
     V, B = q_nodes.shape[0], direct.q_goal.shape[0]
 
     def search(W):
@@ -434,12 +449,21 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
         refs.append(jnp.broadcast_to(q0, (2 * rc.nodes, n)))
     sols = jax.vmap(lambda T, r: ik(robot, T, q_ref=r))(jnp.concatenate(poses), jnp.concatenate(refs))
     sol_q, sol_valid = sols.q, sols.valid
+    # Both graphs' edges in one check (one copy of the scene's kernel to compile).
+    edges = []
     if rc.branch_waypoints:
-        graphs.append(_branch_graph(robot, cam, view, cfg, q0, direct, q_servo_b, sol_q[:M], sol_valid[:M]))
+        edges.append(_branch_graph(robot, cam, view, cfg, q0, direct, q_servo_b, sol_q[:M], sol_valid[:M]))
     if rc.roadmap:
         q_servo_r = _servo_poses(servo_q, steps_used, min(rc.nodes, SERVO_CANDIDATES))
-        graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[M:], sol_valid[M:],
-                                     q_servo_r))
+        edges.append(_roadmap_edge_list(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[M:], sol_valid[M:],
+                                        q_servo_r))
+    ok = _segments_check(robot, cam, view, cfg, jnp.concatenate([e[0] for e in edges]),
+                         jnp.concatenate([e[1] for e in edges]), rc.edge_samples)
+    ok = jnp.split(ok, [edges[0][0].shape[0]] if len(edges) == 2 else [])
+    if rc.branch_waypoints:
+        graphs.append(edges[0][2](ok[0]))
+    if rc.roadmap:
+        graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, *edges[-1][2](ok[-1])))
     # One shortcut and final check for both paths: padded to one length with their last node
     # (the pairs past a path's count are never used).
     P = max(g[0].shape[0] for g in graphs)
