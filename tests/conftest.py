@@ -51,7 +51,8 @@ settings.load_profile(os.environ.get("JAXVIS_HYPOTHESIS_PROFILE", "fast"))
 # --------------------------------------------------------------------------- fixtures
 
 
-_LIBC = ctypes.CDLL(ctypes.util.find_library("c")) if ctypes.util.find_library("c") else None
+_LIBC_PATH = ctypes.util.find_library("c")
+_LIBC = ctypes.CDLL(_LIBC_PATH) if _LIBC_PATH else None
 
 
 @pytest.fixture(scope="module", autouse=True)

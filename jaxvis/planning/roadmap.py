@@ -28,6 +28,7 @@ neighbours in a batch, the chunk, the order and the device count.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from typing import NamedTuple
 
 import jax
@@ -438,7 +439,7 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
     T_base_obj = scenario.T_base_obj(robot)
     view = cell.scenario_view(robot, scenario, T_base_obj)
     M = 2**cfg.max_depth - 1 if rc.branch_waypoints else 0  # servo poses: as many as the paper's waypoints
-    poses, refs, graphs = [], [], []
+    poses, refs = [], []
     if rc.branch_waypoints:
         q_servo_b = _servo_poses(servo_q, steps_used, M)
         poses.append(jax.vmap(lambda q: fk(robot, q))(q_servo_b))
@@ -449,21 +450,20 @@ def complete(robot: Robot, cam: Camera, scenario: Scenario, cfg: PlanConfig, dir
         refs.append(jnp.broadcast_to(q0, (2 * rc.nodes, n)))
     sols = jax.vmap(lambda T, r: ik(robot, T, q_ref=r))(jnp.concatenate(poses), jnp.concatenate(refs))
     sol_q, sol_valid = sols.q, sols.valid
-    # Both graphs' edges in one check (one copy of the scene's kernel to compile).
+    # Both graphs' edges in one check (one copy of the scene's kernel to compile); each stage
+    # gives its edges and what makes its graph path from their check.
     edges = []
     if rc.branch_waypoints:
         edges.append(_branch_graph(robot, cam, view, cfg, q0, direct, q_servo_b, sol_q[:M], sol_valid[:M]))
     if rc.roadmap:
         q_servo_r = _servo_poses(servo_q, steps_used, min(rc.nodes, SERVO_CANDIDATES))
-        edges.append(_roadmap_edge_list(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[M:], sol_valid[M:],
-                                        q_servo_r))
+        qa, qb, graph = _roadmap_edge_list(robot, cam, view, cfg, q0, direct, k_pick, seen, sol_q[M:],
+                                           sol_valid[M:], q_servo_r)
+        edges.append((qa, qb, lambda ok: _roadmap_graph(robot, cam, view, cfg, q0, direct, *graph(ok))))
     ok = _segments_check(robot, cam, view, cfg, jnp.concatenate([e[0] for e in edges]),
                          jnp.concatenate([e[1] for e in edges]), rc.edge_samples)
-    ok = jnp.split(ok, [edges[0][0].shape[0]] if len(edges) == 2 else [])
-    if rc.branch_waypoints:
-        graphs.append(edges[0][2](ok[0]))
-    if rc.roadmap:
-        graphs.append(_roadmap_graph(robot, cam, view, cfg, q0, direct, *edges[-1][2](ok[-1])))
+    ends = list(itertools.accumulate(e[0].shape[0] for e in edges))[:-1]
+    graphs = [path_of(part) for (_, _, path_of), part in zip(edges, jnp.split(ok, ends))]
     # One shortcut and final check for both paths: padded to one length with their last node
     # (the pairs past a path's count are never used).
     P = max(g[0].shape[0] for g in graphs)
