@@ -74,7 +74,8 @@ def split_recursively(q_path: Array, segment_visible, max_depth: int = 3, criter
 
     ``segment_visible(qa, qb) -> ()`` bool is the controller's check of one segment (it is
     vmapped over segments). ``max_depth`` is static. Segments that pass are carried as repeated
-    nodes, so every level has a fixed shape: ``2**L + 1`` nodes at level ``L``.
+    nodes, so every level has a fixed shape: ``2**L + 1`` nodes at level ``L``, among the
+    ``2**(max_depth - 1) + 1`` every level checks (one loop body, one copy of the check).
     ``final_check=False`` leaves out the check of the last level's segments (``segment_ok`` and
     ``all_ok`` are ``None``): for a caller that evaluates the final segments anyway, each copy of
     the check being a large part of the program.
@@ -84,22 +85,34 @@ def split_recursively(q_path: Array, segment_visible, max_depth: int = 3, criter
     if criterion == "min_jacobian" and jac_norm is None:
         raise ValueError("jac_norm: the min_jacobian criterion needs the Jacobian norm along the path")
     P = q_path.shape[0]
-    nodes = jnp.array([0, P - 1], jnp.int32)
-    depth_used = jnp.int32(0)
     check = jax.vmap(lambda a, b: (a == b) | segment_visible(q_path[a], q_path[b]))
     pick = (
         (lambda a, b: half_distance_index(q_path, a, b))
         if criterion == "half_distance"
         else (lambda a, b: min_jacobian_index(jac_norm, a, b))
     )
-    for _ in range(max_depth):
-        a, b = nodes[:-1], nodes[1:]
-        ok = check(a, b)
-        m = jax.vmap(pick)(a, b)
-        split = ~ok & (m > a)
-        mid = jnp.where(split, m, a)
-        nodes = jnp.concatenate([jnp.stack([a, mid], axis=1).reshape(-1), nodes[-1:]])
-        depth_used = depth_used + jnp.any(split).astype(jnp.int32)
+    if max_depth == 0:
+        nodes, depth_used = jnp.array([0, P - 1], jnp.int32), jnp.int32(0)
+    else:
+        # Every level is one body of a loop, so the check is traced and compiled once, not
+        # once per level (it is most of the program): level L's 2**L + 1 nodes are the first
+        # of W + 1, the rest repeating the path's end, and its W segments are checked (the
+        # repeated ones are zero-length and pass). The real nodes and splits are those of
+        # levels of their own sizes; the check runs W per level where 2**L are needed.
+        W = 2 ** (max_depth - 1)
+
+        def level(_, carry):
+            nodes, depth_used = carry
+            a, b = nodes[:W], nodes[1 : W + 1]
+            ok = check(a, b)
+            m = jax.vmap(pick)(a, b)
+            split = ~ok & (m > a)
+            mid = jnp.where(split, m, a)
+            nodes = jnp.concatenate([jnp.stack([a, mid], axis=1).reshape(-1), nodes[W : W + 1]])
+            return nodes, depth_used + jnp.any(split).astype(jnp.int32)
+
+        start = jnp.full((2 * W + 1,), P - 1, jnp.int32).at[0].set(0)
+        nodes, depth_used = jax.lax.fori_loop(0, max_depth, level, (start, jnp.int32(0)))
     keep = jnp.concatenate([jnp.array([True]), nodes[1:] != nodes[:-1]])
     n_wp = jnp.sum(keep.astype(jnp.int32)) - 2
     if not final_check:

@@ -95,3 +95,55 @@ def test_compact_moves_kept_rows_first():
     out, n = compact(v, jnp.array([True, False, True, True, False, False]))
     assert int(n) == 3
     assert out.tolist() == [0, 20, 30, 30, 30, 30]
+
+
+def _np_half_distance(q, a, b):
+    d = np.linalg.norm(q - q[a], axis=-1)
+    idx = np.arange(len(q))
+    ok = (idx > a) & (idx < b) & (d <= 0.5 * d[b] * (1 + 16 * np.finfo(q.dtype).eps))
+    return a if b - a <= 1 else (int(idx[ok].max()) if ok.any() else (a + b) // 2)
+
+
+def _np_split(q, seg_ok, depth):
+    """The paper's splitting, level by level in plain Python: each failing segment gets its
+    eq. (13) waypoint, a passing one is carried as a repeated node."""
+    nodes, used = [0, len(q) - 1], 0
+    for _ in range(depth):
+        new, split = [], False
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            m = _np_half_distance(q, a, b)
+            s = a != b and not seg_ok(q[a], q[b]) and m > a
+            new += [a, m if s else a]
+            split |= s
+        nodes, used = new + [nodes[-1]], used + split
+    return nodes, used
+
+
+@pytest.mark.parametrize("depth", [0, 1, 2, 3, 4])
+def test_the_split_is_the_level_by_level_reference(depth):
+    # A wandering path with random forbidden bands: segments whose ends straddle one fail.
+    # The split runs its levels as one loop over the widest level's segments (padded with
+    # zero-length ones); its nodes and depth must be the plain level-by-level ones.
+    rng = np.random.default_rng(depth)
+    for trial in range(6):
+        x = np.cumsum(rng.normal(0.02, 0.05, 97))
+        q = np.c_[x, np.sin(np.arange(97) / 9.0)]
+        lo = rng.uniform(x.min(), x.max(), 3)
+        bands = np.c_[lo, lo + rng.uniform(0.02, 0.3, 3)]
+
+        def crosses(a, b, xp):
+            lo_, hi_ = xp.minimum(a[0], b[0]), xp.maximum(a[0], b[0])
+            return xp.any((lo_ < bands[:, 1]) & (hi_ > bands[:, 0]))
+
+        calls = []
+
+        def seg_ok(qa, qb):
+            calls.append(1)
+            return ~crosses(qa, qb, jnp)
+
+        r = split_recursively(jnp.asarray(q), seg_ok, max_depth=depth)
+        nodes, used = _np_split(q, lambda a, b: not crosses(a, b, np), depth)
+        np.testing.assert_array_equal(np.asarray(r.nodes), nodes, err_msg=f"trial {trial}")
+        assert int(r.depth_used) == used
+        # Traced once for the levels (whatever their number) and once for the final check.
+        assert len(calls) == (1 if depth == 0 else 2)
