@@ -59,7 +59,8 @@ def to_markdown(res: dict) -> str:
         L.append(f"| {name} | " + " | ".join(cells.get(n, "–") for n in sizes) + " |")
     quick = " (quick mode: small batches, one device; the targets are for the full run)" if res["mode"] == "quick" else ""
     L += ["", f"Targets (float32){quick}: " + "; ".join(
-        f"{t['workload']} {t['measured']:.3g} on {t.get('devices', 1)} device(s) vs {t['target']:.3g}"
+        f"{t['workload']} {t['measured']:.3g} on {t.get('devices', 1)} device(s) "
+        + ("at most" if t.get("ceiling") else "vs") + f" {t['target']:.3g}"
         + (f" ({t['relative_to']})" if "relative_to" in t else "") + " "
         f"({'met' if t['met'] else 'missed'})"
         for t in res["targets"])]

@@ -65,6 +65,9 @@ TARGETS = {"visibility": 50e6, "ik": 5e6, "ik_q": 5e6, "ik_ur5e": 5e6, "ik_numer
 #: Targets relative to another row's rate (same dtype, each at its best layout): a distorted
 #: lens may cost at most 40 % of the pinhole visibility throughput.
 RELATIVE_TARGETS = {"visibility_plumb_bob": ("visibility", 0.6)}
+#: Ceilings on a first call's compilation (s, float32): ``plan_batch`` with every stage, cold
+#: (no compilation cache), on one device, its first layout (the other layouts reuse its tracing).
+COMPILE_TARGETS_S = {"plan": 60.0}
 #: The distorted lens of visibility_plumb_bob: moderate barrel plus small tangential terms.
 PLUMB_BOB_LENS = (-0.25, 0.06, 1.2e-3, -8e-4, 0.0)
 #: batch per workload (configurations, poses, scenarios, scenarios, scenarios, scenarios), by mode and dtype
@@ -285,4 +288,10 @@ def targets(rows: list) -> list:
             out.append({"workload": name, "target": ratio * b["rate"], "relative_to": f"{ratio:g}x {base}",
                         "measured": r["rate"], "devices": r["devices"], "one_device": None,
                         "met": r["rate"] >= ratio * b["rate"]})
+    for name, limit in COMPILE_TARGETS_S.items():
+        r = [x for x in rows if x["workload"] == name and x["dtype"] == "float32" and x["devices"] == 1]
+        if r:
+            out.append({"workload": f"{name} first-call compile (s)", "target": limit, "measured": r[0]["compile_s"],
+                        "devices": 1, "one_device": r[0]["compile_s"], "ceiling": True,
+                        "met": r[0]["compile_s"] <= limit})
     return out

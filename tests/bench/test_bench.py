@@ -101,6 +101,11 @@ def test_targets_take_the_faster_layout_and_name_it():
     (t,) = workloads.targets(rows)
     assert (t["measured"], t["devices"], t["one_device"], t["met"]) == (6e6, 2, 3e6, True)
     assert workloads.layouts("quick") == (1,)
+    # The planner's first call: a ceiling on its cold compilation, read from the one-device row.
+    plan = lambda d, c: {"workload": "plan", "dtype": "float32", "devices": d, "rate": 2e3, "compile_s": c}
+    t = [x for x in workloads.targets([plan(1, 61.0), plan(2, 5.0)]) if x.get("ceiling")]
+    assert [(x["measured"], x["target"], x["met"]) for x in t] == [(61.0, 60.0, False)]
+    assert [x["met"] for x in workloads.targets([plan(1, 40.0)]) if x.get("ceiling")] == [True]
     assert workloads.layouts("full") == ((1,) if jax.local_device_count() == 1 else (1, jax.local_device_count()))
 
 
