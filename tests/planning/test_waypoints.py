@@ -131,13 +131,13 @@ def test_the_split_is_the_level_by_level_reference(depth):
         lo = rng.uniform(x.min(), x.max(), 3)
         bands = np.c_[lo, lo + rng.uniform(0.02, 0.3, 3)]
 
-        def crosses(a, b, xp):
+        def crosses(a, b, xp, bands=bands):
             lo_, hi_ = xp.minimum(a[0], b[0]), xp.maximum(a[0], b[0])
             return xp.any((lo_ < bands[:, 1]) & (hi_ > bands[:, 0]))
 
         calls = []
 
-        def seg_ok(qa, qb):
+        def seg_ok(qa, qb, calls=calls, crosses=crosses):
             calls.append(1)
             return ~crosses(qa, qb, jnp)
 
