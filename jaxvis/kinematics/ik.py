@@ -23,6 +23,7 @@ gets clamped square roots / arccosines and ``reachable = False``, never NaN.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -675,9 +676,15 @@ class NumericIK:
     solutions closer than this in every joint (mod 2 pi) are one. ``damping`` (m^2) and
     ``lm_factor``: the Levenberg-Marquardt damping ``lm_factor |e|^2 + damping`` (Sugihara's rule,
     the squared residual plus a floor; a factor of 1 took about twice the steps from the same
-    starts). The defaults find 99.16 % of the UR5e's closed-form branches (``jaxvis bench``'s
-    ik_numeric_ur5e row, 2 x 10^4 float32 poses); 16 steps found 98.5 %, 64 starts instead of
-    40 barely more (the misses are slow convergence near singular branches, not unseeded ones).
+    starts). ``chain_steps``: the starts run one after another in one chain of ``seeds *
+    chain_steps`` steps, each until it settles on a solution or has taken ``iters`` steps, then
+    the next takes over (most converge in 7-15 steps: half the steps of running every start for
+    all its ``iters``, 1.5x the poses a second); starts the chain does not reach count as
+    unconverged. ``None``: every start runs all its ``iters`` steps, apart.
+    The defaults find 99.09 % of the UR5e's closed-form branches (``jaxvis bench``'s
+    ik_numeric_ur5e row, 2 x 10^4 float32 poses; ``chain_steps=None``: 99.16 %, 16 instead
+    of 18: 99.04 %); 16 ``iters`` found 98.5 %, 64 starts instead of 40 barely more (the
+    misses are slow convergence near singular branches, not unseeded ones).
     """
 
     seeds: int = 40
@@ -687,12 +694,15 @@ class NumericIK:
     distinct_rad: float = 1e-2
     damping: float = 1e-6
     lm_factor: float = 0.05
+    chain_steps: int | None = 18
 
     def __post_init__(self):
         for name in ("seeds", "branches", "iters"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"NumericIK.{name}: must be a positive integer, got {v!r}")
+        if self.chain_steps is not None and (not isinstance(self.chain_steps, int) or self.chain_steps < 1):
+            raise ValueError(f"NumericIK.chain_steps: must be a positive integer or None, got {self.chain_steps!r}")
         for name in ("tol", "distinct_rad", "damping", "lm_factor"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -789,6 +799,55 @@ def _lm_solve(robot: Robot, target: Rt, q0: tuple, cfg: NumericIK):
     return q, jnp.sqrt(dot(e[:3], e[:3])), ang
 
 
+#: A start is done once its residual is under ``NumericIK.tol`` and its last step moved no joint
+#: by more than this many ulps of 1 rad: at the dtype's floor. (The residual alone is not enough:
+#: near a singular pose it falls under ``tol`` while the joints still creep along a nearly flat
+#: direction towards the solution, by more than 1e-3 rad.)
+SETTLED_ULPS = 64
+
+
+def _lm_chain(robot: Robot, target: Rt, seeds: Array, cfg: NumericIK):
+    """The starts ``seeds`` ``(S, n)`` one after another in one chain of ``S * cfg.chain_steps``
+    Levenberg-Marquardt steps: a start runs until it has settled on a solution (``SETTLED_ULPS``)
+    or has taken ``cfg.iters`` steps, and the next start takes over. Most starts converge in a
+    few steps, so the chain reaches every start in far fewer steps than ``seeds * iters``;
+    starts it does not reach are unconverged (``inf``). Returns each start's end point and
+    residual ``(S, n), (S,)`` like the starts run apart (``lax.map`` over ``_lm_solve``)."""
+    S, n = seeds.shape
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    dt = seeds.dtype
+    inf = jnp.asarray(jnp.inf, dt)
+    settled = SETTLED_ULPS * jnp.finfo(dt).eps
+
+    def body(_, state):
+        q, k, steps, last_dq, Q, R = state
+        keep = keeper(q[0])
+        e, cols, ang = _lm_residual(robot, target, q, keep)
+        err = jnp.sqrt(dot(e[:3], e[:3])) + ang
+        done = (k < S) & ((steps == cfg.iters) | ((err < cfg.tol) & (last_dq < settled)))
+        slot = jnp.where(done, k, S)  # past the end: dropped
+        Q = Q.at[slot].set(jnp.stack(q), mode="drop")
+        R = R.at[slot].set(jnp.where(jnp.isfinite(err), err, inf), mode="drop")
+        M = fill(gram(cols, 6), q[0])
+        lam = keep(cfg.lm_factor * dot(e, e) + cfg.damping + jnp.finfo(dt).eps * trace(M, 6))
+        fac = chol(add_diag(M, 6, lam), 6, keep)
+        y = chol_solve(fac, e, 6, keep)
+        nxt = seeds[jnp.minimum(k + 1, S - 1)]
+        out, moved = [], []
+        for j in range(n):
+            qj = jnp.clip(_into_limits(wrap_angle(q[j] + dot(cols[j], y)), lo[j], hi[j]), lo[j], hi[j])
+            moved.append(jnp.abs(qj - q[j]))
+            out.append(jnp.where(done, nxt[j], qj))
+        dq = functools.reduce(jnp.maximum, moved)
+        k = k + done.astype(jnp.int32)
+        return (tuple(out), k, jnp.where(done, 0, steps + 1), jnp.where(done, inf, dq), Q, R)
+
+    state = (tuple(seeds[0, j] for j in range(n)), jnp.int32(0), jnp.int32(0), inf,
+             jnp.zeros((S, n), dt), jnp.full((S,), jnp.inf, dt))
+    *_, Q, R = jax.lax.fori_loop(0, S * cfg.chain_steps, body, state)
+    return Q, R
+
+
 def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK) -> NumericIKSolution:
     """Multi-start Levenberg-Marquardt from ``cfg.seeds`` fixed starts, deduplicated into up to
     ``cfg.branches`` distinct solutions (seed order: ``q_ref``'s solution first when it converges).
@@ -814,7 +873,10 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
     # (jaxvis._xla rule 3) are then buffers of the batch, not of batch x starts, and stay in
     # cache. ik_numeric_ur5e at 2 * 10^4 / 10^5 poses: 6.1 -> 8.4 / 5.2 -> 7.0 k poses/s
     # (at 2000 poses, 8.1 -> 6.2: small batches would rather vmap; studies' are large).
-    Q, res = jax.lax.map(one, seeds)  # (S, n), (S,)
+    if cfg.chain_steps is None:
+        Q, res = jax.lax.map(one, seeds)  # (S, n), (S,)
+    else:
+        Q, res = _lm_chain(robot, target, seeds, cfg)
     ok = (res < cfg.tol) & jnp.all(jnp.isfinite(Q), axis=-1)
     # Distinct: no earlier converged start within distinct_rad in every joint (mod 2 pi).
     near = jnp.all(jnp.abs(wrap_angle(Q[:, None, :] - Q[None, :, :])) < cfg.distinct_rad, axis=-1)

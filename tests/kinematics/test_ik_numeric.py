@@ -132,9 +132,51 @@ def test_settings_shape_the_solution_and_bad_settings_are_named():
     T = np.asarray(jv.fk(robot, np.full(3, 0.2)))
     sol = jax.jit(jv.ik)(robot, T)
     assert sol.q.shape == (12, 3) and sol.n_branches == 12 and len(jv.branch_labels(robot)) == 12
-    for field, bad in (("seeds", 0), ("branches", 2.5), ("iters", -1), ("tol", 0.0), ("distinct_rad", float("nan"))):
+    for field, bad in (("seeds", 0), ("branches", 2.5), ("iters", -1), ("tol", 0.0), ("distinct_rad", float("nan")),
+                       ("chain_steps", 0)):
         with pytest.raises(ValueError, match=rf"^NumericIK\.{field}: must be a positive"):
             jv.NumericIK(**{field: bad})
+
+
+@pytest.mark.slow
+def test_the_chain_of_starts_ends_where_the_starts_run_apart_end(rng):
+    """``NumericIK.chain_steps``: the starts run one after another in one chain, each until it
+    settles or runs out of steps. With steps enough for every start, each start ends where it ends run
+    on its own for all its steps (the same solution, or unconverged in both); a smaller budget
+    leaves the last starts unreached (unconverged), never wrong."""
+    robot = jv.robots.ur5e()
+    cfg = jv.NumericIK(chain_steps=None)
+    q = _draw(robot, rng, 60)
+    Ts = jnp.asarray(np.stack([np_fk(robot, x) for x in q]))
+    n, S = robot.n, cfg.seeds
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    seeds = 0.5 * (lo + hi) + jnp.asarray(ik_mod.halton(S, n) - 0.5) * jnp.minimum(hi - lo, 2 * np.pi)
+
+    def apart(T):
+        target = jv.kinematics.se3.rt_from_matrix(T)
+        q_end, ep, er = jax.vmap(lambda q0: ik_mod._lm_solve(robot, target, tuple(q0[j] for j in range(n)), cfg))(seeds)
+        return jnp.stack(q_end, -1), ep + er
+
+    def chain(T, steps):
+        return ik_mod._lm_chain(robot, jv.kinematics.se3.rt_from_matrix(T), seeds,
+                                dataclasses.replace(cfg, chain_steps=steps))
+
+    Qa, Ra = (np.asarray(x) for x in jax.jit(jax.vmap(apart))(Ts))
+    Qb, Rb = (np.asarray(x) for x in jax.jit(jax.vmap(lambda T: chain(T, cfg.iters + 1)))(Ts))
+    ok_a, ok_b = Ra < cfg.tol, Rb < cfg.tol
+    assert ok_a.mean() > 0.8
+    np.testing.assert_array_equal(ok_a, ok_b)
+    assert np.abs(_wrap(Qa - Qb)).max(-1)[ok_a].max() < 1e-9
+    # Settled at float64's floor, not merely under tol (where a start ends slowly converging
+    # after all its steps, so does the start run alone).
+    err_a, err_b = (np.abs(_fk_batch(robot, Q) - np.asarray(Ts)[:, None]).max((-1, -2)) for Q in (Qa, Qb))
+    assert np.median(err_b[ok_b]) < 1e-14 and (err_b <= err_a + 1e-9)[ok_b].all()
+    Qc, Rc = (np.asarray(x) for x in jax.jit(jax.vmap(lambda T: chain(T, 5)))(Ts))
+    ok_c = Rc < cfg.tol
+    assert ok_c.sum() < ok_a.sum() and not (ok_c & ~ok_a).any()
+    assert np.abs(_wrap(Qa - Qc)).max(-1)[ok_c].max() < 1e-9
+    reached = np.isfinite(Rc)
+    assert not reached[:, -1].all() and (np.diff(reached.astype(int), axis=1) <= 0).all()  # in seed order
 
 
 BENT = dict(a=[0.0, 0.3048, 0.0, 0.0, 0.05, 0.0])  # alpha says spherical wrist, but a5 != 0
