@@ -772,29 +772,30 @@ def _lm_residual(robot: Robot, target: Rt, q: tuple, keep):
     return e, cols, ang
 
 
-def _lm_solve(robot: Robot, target: Rt, q0: tuple, cfg: NumericIK):
-    """``cfg.iters`` Levenberg-Marquardt steps from ``q0`` (n scalars), kept in the joint limits:
-    ``dq = J^T (J J^T + (|e|^2 + damping) I)^-1 e`` by the unrolled Cholesky (``jaxvis._xla``
-    rule 6), wrapped by whole turns into the limits where it fits, else clipped to them (only
-    in-limit solutions are wanted and a redundant arm slides along its self-motion into them).
-    Returns ``(q, position error (m), rotation error (rad))``."""
+def _lm_step(robot: Robot, target: Rt, q: tuple, cfg: NumericIK):
+    """One Levenberg-Marquardt step from ``q`` (n scalars): ``dq = J^T (J J^T + (|e|^2 +
+    damping) I)^-1 e`` by the unrolled Cholesky (``jaxvis._xla`` rule 6), wrapped by whole turns
+    into the limits where it fits, else clipped to them (only in-limit solutions are wanted and a
+    redundant arm slides along its self-motion into them). Returns ``(e, rotation error (rad),
+    the stepped joints)``, ``e`` the residual at ``q``."""
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    n = robot.n
+    keep = keeper(q[0])
+    e, cols, ang = _lm_residual(robot, target, q, keep)
+    M = fill(gram(cols, 6), q[0])
+    lam = keep(cfg.lm_factor * dot(e, e) + cfg.damping + jnp.finfo(q[0].dtype).eps * trace(M, 6))
+    fac = chol(add_diag(M, 6, lam), 6, keep)
+    y = chol_solve(fac, e, 6, keep)
+    out = []
+    for j in range(robot.n):
+        qj = _into_limits(wrap_angle(q[j] + dot(cols[j], y)), lo[j], hi[j])
+        out.append(jnp.clip(qj, lo[j], hi[j]))
+    return e, ang, tuple(out)
 
-    def step(_, q):
-        keep = keeper(q[0])
-        e, cols, _ = _lm_residual(robot, target, q, keep)
-        M = fill(gram(cols, 6), q[0])
-        lam = keep(cfg.lm_factor * dot(e, e) + cfg.damping + jnp.finfo(q[0].dtype).eps * trace(M, 6))
-        fac = chol(add_diag(M, 6, lam), 6, keep)
-        y = chol_solve(fac, e, 6, keep)
-        out = []
-        for j in range(n):
-            qj = _into_limits(wrap_angle(q[j] + dot(cols[j], y)), lo[j], hi[j])
-            out.append(jnp.clip(qj, lo[j], hi[j]))
-        return tuple(out)
 
-    q = jax.lax.fori_loop(0, cfg.iters, step, tuple(q0))
+def _lm_solve(robot: Robot, target: Rt, q0: tuple, cfg: NumericIK):
+    """``cfg.iters`` Levenberg-Marquardt steps (``_lm_step``) from ``q0`` (n scalars), kept in
+    the joint limits. Returns ``(q, position error (m), rotation error (rad))``."""
+    q = jax.lax.fori_loop(0, cfg.iters, lambda _, q: _lm_step(robot, target, q, cfg)[2], tuple(q0))
     e, _, ang = _lm_residual(robot, target, q, keeper(q[0]))
     return q, jnp.sqrt(dot(e[:3], e[:3])), ang
 
@@ -814,33 +815,23 @@ def _lm_chain(robot: Robot, target: Rt, seeds: Array, cfg: NumericIK):
     starts it does not reach are unconverged (``inf``). Returns each start's end point and
     residual ``(S, n), (S,)`` like the starts run apart (``lax.map`` over ``_lm_solve``)."""
     S, n = seeds.shape
-    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
     dt = seeds.dtype
     inf = jnp.asarray(jnp.inf, dt)
     settled = SETTLED_ULPS * jnp.finfo(dt).eps
 
     def body(_, state):
         q, k, steps, last_dq, Q, R = state
-        keep = keeper(q[0])
-        e, cols, ang = _lm_residual(robot, target, q, keep)
+        e, ang, stepped = _lm_step(robot, target, q, cfg)
         err = jnp.sqrt(dot(e[:3], e[:3])) + ang
         done = (k < S) & ((steps == cfg.iters) | ((err < cfg.tol) & (last_dq < settled)))
         slot = jnp.where(done, k, S)  # past the end: dropped
         Q = Q.at[slot].set(jnp.stack(q), mode="drop")
         R = R.at[slot].set(jnp.where(jnp.isfinite(err), err, inf), mode="drop")
-        M = fill(gram(cols, 6), q[0])
-        lam = keep(cfg.lm_factor * dot(e, e) + cfg.damping + jnp.finfo(dt).eps * trace(M, 6))
-        fac = chol(add_diag(M, 6, lam), 6, keep)
-        y = chol_solve(fac, e, 6, keep)
         nxt = seeds[jnp.minimum(k + 1, S - 1)]
-        out, moved = [], []
-        for j in range(n):
-            qj = jnp.clip(_into_limits(wrap_angle(q[j] + dot(cols[j], y)), lo[j], hi[j]), lo[j], hi[j])
-            moved.append(jnp.abs(qj - q[j]))
-            out.append(jnp.where(done, nxt[j], qj))
-        dq = functools.reduce(jnp.maximum, moved)
+        dq = functools.reduce(jnp.maximum, [jnp.abs(stepped[j] - q[j]) for j in range(n)])
+        out = tuple(jnp.where(done, nxt[j], stepped[j]) for j in range(n))
         k = k + done.astype(jnp.int32)
-        return (tuple(out), k, jnp.where(done, 0, steps + 1), jnp.where(done, inf, dq), Q, R)
+        return (out, k, jnp.where(done, 0, steps + 1), jnp.where(done, inf, dq), Q, R)
 
     state = (tuple(seeds[0, j] for j in range(n)), jnp.int32(0), jnp.int32(0), inf,
              jnp.zeros((S, n), dt), jnp.full((S,), jnp.inf, dt))
