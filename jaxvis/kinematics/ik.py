@@ -678,8 +678,9 @@ class NumericIK:
     the squared residual plus a floor; a factor of 1 took about twice the steps from the same
     starts). ``chain_steps``: the starts run one after another in one chain of ``seeds *
     chain_steps`` steps, each until it settles on a solution or has taken ``iters`` steps, then
-    the next takes over (most converge in 7-15 steps: half the steps of running every start for
-    all its ``iters``, 1.5x the poses a second); starts the chain does not reach count as
+    the next takes over (most converge in 7-15 steps: about half the steps of running every
+    start for all its ``iters``, 1.2-1.7x the poses a second on a 2-core CPU, the step's
+    bookkeeping taking part of the gain); starts the chain does not reach count as
     unconverged. ``None``: every start runs all its ``iters`` steps, apart.
     The defaults find 99.09 % of the UR5e's closed-form branches (``jaxvis bench``'s
     ik_numeric_ur5e row, 2 x 10^4 float32 poses; ``chain_steps=None``: 99.16 %, 16 instead
