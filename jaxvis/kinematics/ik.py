@@ -861,7 +861,7 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
         q, ep, er = _lm_solve(robot, target, tuple(q0[j] for j in range(n)), cfg)
         return jnp.stack(q), ep + er
 
-    # One start at a time over the caller's whole batch: the ~150 values each step keeps
+    # One start at a time over the caller's whole batch (apart, or chained): the ~150 values each step keeps
     # (jaxvis._xla rule 3) are then buffers of the batch, not of batch x starts, and stay in
     # cache. ik_numeric_ur5e at 2 * 10^4 / 10^5 poses: 6.1 -> 8.4 / 5.2 -> 7.0 k poses/s
     # (at 2000 poses, 8.1 -> 6.2: small batches would rather vmap; studies' are large).
