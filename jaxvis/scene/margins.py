@@ -231,16 +231,19 @@ def _self_margins(robot: Robot, scene: Scene, segs: list, capsules: tuple, box) 
     off) ``(P,)``; ``capsules``: ``_capsules``' columns of ``segs``; ``box``: the camera body's
     ``(R, t, h)``."""
     pairs, near = self_index(robot, segs)
-    ca, cb, radius = capsules
-    pick = lambda u, index: tuple(c[index] for c in u)  # noqa: E731
+    radius = capsules[2]
+    # Each pair's ends stacked from the segments themselves: picked out of ``capsules``' columns
+    # by index, they were a gather per sample, and the self-collision check ran at half the
+    # rate of the rest of the kernel (``benchmarks/bench_scene.py``).
+    ends = lambda index: (_columns([segs[i].a for i in index]), _columns([segs[i].b for i in index]))  # noqa: E731
     out = []
     if pairs:
-        first, second = np.asarray([i for i, _ in pairs]), np.asarray([j for _, j in pairs])
-        out.append(geometry.segment_distance3(pick(ca, first), pick(cb, first), pick(ca, second), pick(cb, second))
-                   - radius[first] - radius[second])
+        first, second = [i for i, _ in pairs], [j for _, j in pairs]
+        (a0, b0), (a1, b1) = ends(first), ends(second)
+        out.append(geometry.segment_distance3(a0, b0, a1, b1) - radius[np.asarray(first)] - radius[np.asarray(second)])
     if near:
-        mine = np.asarray(near)
-        out.append(geometry.segment_box_margin3(pick(ca, mine), pick(cb, mine), *box) - radius[mine])
+        a, b = ends(near)
+        out.append(geometry.segment_box_margin3(a, b, *box) - radius[np.asarray(near)])
     if not out:
         return jnp.zeros((0,), jnp.asarray(robot.qlim).dtype)
     return jnp.concatenate(out) - scene.clearance_m
