@@ -3,12 +3,15 @@
     python benchmarks/bench_scene.py [--n 2000] [--repeats 3] [--json FILE]
     python benchmarks/bench_scene.py --breakdown   # the kernel's flops, check by check
 
-The ``jaxvis bench`` evaluation workload (``evaluate_direct`` over ``--n`` scenarios x 8
-branches x 4 joint schemes x 256 samples, float32, the CRS A465 and a 3 mm XC-HR70, one
-device) three ways: no scene (the image alone); a scene without obstacles (the table under
-the target, the arm's 6 links as capsules checked for self-occlusion and against the table and
-the target, the camera body, and against each other: ``Scene.self_collision``), the same
-without self-collision (its cost alone); and the first scene with 4 boxes around the target. The figures of
+``evaluate_direct`` over ``--n`` of a study's random tasks (``jv.scenarios.random``, seed 0) x 8
+branches x 4 joint schemes x 256 samples, float32, the CRS A465 and a 3 mm XC-HR70, one device,
+three ways: no scene (the image alone); the workcell a study's ``[scene]`` table draws
+(``studies.clutter``, seed 0) without obstacles (the table under the target, the arm's 6 links
+as capsules checked for self-occlusion and against the table and the target, the camera body,
+and against each other: ``Scene.self_collision``), the same without self-collision (its cost
+alone); and with ``obstacles = 4`` boxes around the target. (``jaxvis bench``'s evaluation
+tasks put the target 0.4 m in front of a random start camera, often above the shoulder: a table
+under it cuts through the arm, and every path collides from its first sample.) The figures of
 issue 20 are the second's overhead over the first (target: at most 25 %) and the third's rate
 (target: 20 M samples/s). Each row also gives XLA's count of the margin kernel's floating-point
 operations a sample (``cost_analysis``), the rate the evaluation runs them at, and the 4-box
@@ -29,28 +32,19 @@ import numpy as np
 import jaxvis as jv
 from jaxvis.bench.report import results_path, write_json
 from jaxvis.bench.timing import environment, measure
-from jaxvis.bench.workloads import JOINT_SCHEMES, direct_scenarios
+from jaxvis.bench.workloads import JOINT_SCHEMES
+from jaxvis.studies import clutter
+
+
+def _tasks(robot, cam, n: int, dtype):
+    """``n`` of a study's random tasks (``jv.scenarios.random``, seed 0)."""
+    return jv.scenarios.random(robot, cam, n, seed=0)
 
 
 def _scene(sc, robot, n: int, boxes: int, dtype):
-    """Every scenario's workcell: the table at its target's lowest vertex, ``boxes`` boxes of
-    10 cm around the target (a ring 0.25 m out, 30 cm tall, standing on the table)."""
-    T = np.asarray(jax.jit(jax.vmap(lambda s: s.T_base_obj(robot)))(sc), float)
-    pts = np.einsum("nij,kj->nki", T[:, :3, :3], np.asarray(jv.target.paper_cube(), float)) + T[:, None, :3, 3]
-    centre, table = pts.mean(axis=1), pts[:, :, 2].min(axis=1)
-    poses = np.tile(np.eye(4), (n, boxes, 1, 1))
-    for k in range(boxes):
-        a = 2 * np.pi * k / max(boxes, 1)
-        poses[:, k, :3, 3] = centre + [0.25 * np.cos(a), 0.25 * np.sin(a), 0.0]
-        poses[:, k, 2, 3] = table + 0.15
-    cell = jv.Scene.create(boxes=[(np.eye(4), (0.1, 0.1, 0.3))] * boxes, table_z=0.0, dtype=dtype)
-    arr = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    rep = lambda x: None if x is None else jnp.broadcast_to(x, (n,) + x.shape)  # noqa: E731
-    return dataclasses.replace(cell, box_poses=arr(poses), box_half_extents=rep(cell.box_half_extents),
-                               sphere_centres=rep(cell.sphere_centres), sphere_radii=rep(cell.sphere_radii),
-                               capsule_ends=rep(cell.capsule_ends), capsule_radii=rep(cell.capsule_radii),
-                               table_z=arr(table), link_radius_m=rep(cell.link_radius_m),
-                               camera_size_m=rep(cell.camera_size_m), clearance_m=rep(cell.clearance_m))
+    """Every task's workcell as a study's ``[scene]`` draws it (``studies.clutter``, seed 0): the
+    table under the target, ``boxes`` boxes around it (0: the table and the arm's body alone)."""
+    return clutter.scenes(robot, sc, np.arange(n), 0, {"obstacles": boxes})
 
 
 def _kernel_flops(robot, cam, sc, border_px) -> float:
@@ -76,7 +70,7 @@ STEPS_OFF = (("all on", {}), ("self-collision off", dict(self_collision=False)),
 
 def _breakdown(robot, cam, cfg, dt) -> int:
     """``--breakdown``: the margin kernel's flops a sample for 0 and 4 boxes, each check off in turn."""
-    sc = direct_scenarios(robot, 4, dtype=dt)
+    sc = _tasks(robot, cam, 4, dt)
     print(f"image alone: {_kernel_flops(robot, cam, sc, cfg.border_px):,.0f} flops a sample (XLA's count)")
     print("| scene | " + " | ".join(name for name, _ in STEPS_OFF) + " |")
     print("| --- |" + " ---: |" * len(STEPS_OFF))
@@ -104,7 +98,7 @@ def main(argv=None) -> int:
     cfg = jv.PlanConfig(schemes=JOINT_SCHEMES, samples=256, max_frames=0)
     if args.breakdown:
         return _breakdown(robot, cam, cfg, dt)
-    sc = direct_scenarios(robot, args.n, dtype=dt)
+    sc = _tasks(robot, cam, args.n, dt)
     work = args.n * 8 * len(JOINT_SCHEMES) * cfg.samples
     fn = lambda r, c, s: jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))(r, c, s, cfg)  # noqa: E731
     rows = {}
