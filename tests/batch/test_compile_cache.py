@@ -116,6 +116,7 @@ def _traces(counter):
     return fk_batch
 
 
+@pytest.mark.slow
 def test_a_traced_program_is_stored_loaded_and_the_same_bits(traced_in):
     robot = jv.robots.crs_a465()
     q = np.linspace(-1, 1, 6 * 64).reshape(64, 6)

@@ -84,6 +84,7 @@ def test_cli_rejects_too_few_repeats(capsys):
 
 
 @pytest.mark.skipif(bench_peers.missing() is not None, reason="peers not installed (pip install -e '.[bench]')")
+@pytest.mark.slow
 def test_peer_gate_on_a_tiny_subsample(monkeypatch):
     monkeypatch.setitem(bench_peers.SUB, "quick", dict(bench_peers.SUB["quick"], gate=2))
     monkeypatch.setattr(bench_peers, "IBVS_STEPS", 40)

@@ -109,6 +109,7 @@ def test_the_image_is_the_projection_of_the_target(paper, still):
     assert on_edge.max() < 1e-6
 
 
+@pytest.mark.slow
 def test_a_distorted_lens_is_drawn_as_it_images(paper):
     robot, cam, sc, cfg, plan = paper
     barrel = cam.with_distortion("plumb_bob", (-0.25, 0.06, 0.0, 0.0, 0.0))
@@ -142,6 +143,7 @@ def test_the_still_figure_shows_the_waypoint_and_the_least_margin(paper, still):
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_a_plan_without_a_path_shows_the_start_pose(paper, tmp_path):
     robot, cam, sc, cfg, plan = paper
     failed = plan._replace(status=np.asarray(int(jv.Status.NOT_VISIBLE_AT_ENDS)),
@@ -168,6 +170,7 @@ def test_a_batch_of_plans_is_drawn_by_index(paper, still):
         trajectory(robot, cam, scs, batch, cfg)
 
 
+@pytest.mark.slow
 def test_the_animation_is_written_frame_by_frame(paper, tmp_path):
     robot, cam, sc, cfg, plan = paper
     info = figures.write_animation(tmp_path / "plan.gif", robot, cam, sc, plan, cfg, speed=0.5, max_frames=300)
@@ -281,6 +284,7 @@ def cell(paper, still):
     return scene, trajectory(robot, cam, sc, plan, cfg, scene=scene, frames=64)
 
 
+@pytest.mark.slow
 def test_the_workcell_blocks_sight_lines_and_touches_links(paper, cell):
     robot, cam, sc, cfg, plan = paper
     scene, tr = cell

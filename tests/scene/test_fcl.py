@@ -88,6 +88,7 @@ def test_capsule_box_sphere_and_capsule_clearances_match_fcl():
         assert len(g) >= 50 and np.median(g) < 1e-7, (kind, len(g), np.median(g))  # enough cases, close
 
 
+@pytest.mark.slow
 def test_the_arms_body_clearance_matches_fcl():
     """At random configurations, each body capsule's clearance and the camera box's
     (``body_margins``; no table, no target box) is its least fcl distance to the scene's boxes

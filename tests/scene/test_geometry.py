@@ -491,6 +491,7 @@ def _turned(T, w, v, eps):
     return out
 
 
+@pytest.mark.slow
 def test_box_box_gradients_agree_with_central_differences():
     """Along rotations and shifts of either box and changes of its size (the poses stay rigid:
     off SO(3) the 20 candidates' formulas, equal on it, part, and so do their gradients)."""

@@ -42,6 +42,7 @@ def _world(sc, robot):
 
 
 @pytest.mark.parametrize("arm", ["crs_a465", "puma560", "panda", "chain", "ur5e"])
+@pytest.mark.slow
 def test_margins_match_the_numpy_reference(arm):
     rng = np.random.default_rng(7)
     _, cam, sc = overhead_task(*DIRECT_CASE)
@@ -71,6 +72,7 @@ def test_margins_match_the_numpy_reference(arm):
     assert (got < 0).any() and (got > 0).any()  # the cases reach both signs
 
 
+@pytest.mark.slow
 def test_the_camera_body_is_the_box_behind_the_lens():
     """The camera straight down over the target (``overhead_task``'s start): its box's lowest
     face is the lens's plane, so 2 cm above a table top, or above a box's top face, its
@@ -90,6 +92,7 @@ def test_the_camera_body_is_the_box_behind_the_lens():
         assert 0.02 - float(bm.radius_m[-1]) < 0
 
 
+@pytest.mark.slow
 def test_a_scene_without_radii_takes_the_arms_own():
     """``Scene.create()`` leaves the radii to the robot (the catalogue's, per link); a scene's
     own value wins; a robot without any gets ``LINK_RADIUS_M``."""
@@ -108,6 +111,7 @@ def test_a_scene_without_radii_takes_the_arms_own():
         np.testing.assert_array_equal(np.asarray(bm.radius_m[:-1]), want[np.asarray(bodies) - 1])
 
 
+@pytest.mark.slow
 def test_self_occlusion_by_the_upper_arm():
     """The camera turned back at the upper arm, a target point behind it: the sight line crosses
     the link's axis, so the occlusion margin is minus its radius; without self-occlusion the line
@@ -136,6 +140,7 @@ def test_self_occlusion_by_the_upper_arm():
             np.testing.assert_allclose(float(m.occlusion_m), ref[0], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_folded_elbow_collides_with_the_arm_itself():
     """A UR5e folding its elbow through 180 deg brings the wrist and the camera into its base
     and shoulder: the clearance (no obstacles, no table) goes negative on the way and matches
@@ -214,6 +219,7 @@ def test_a_forearm_through_the_table_is_rejected():
     assert float(r.min_clearance_m) > 0
 
 
+@pytest.mark.slow
 def test_margins_have_finite_gradients():
     robot, cam, sc = overhead_task(*DIRECT_CASE)
     scene = jv.Scene.create(boxes=[(_pose(P_OBJ + [0.0, 0.0, 0.25]), (0.05, 0.05, 0.02))],

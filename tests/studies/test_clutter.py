@@ -43,6 +43,7 @@ def tasks():
     return robot, jv.scenarios.random(robot, cam, 12, seed=4)
 
 
+@pytest.mark.slow
 def test_clutter_is_the_same_per_task_whatever_is_drawn_with_it(tasks):
     robot, sc = tasks
     opts = {"obstacles": 5}
