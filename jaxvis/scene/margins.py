@@ -228,8 +228,8 @@ def _capsules(robot: Robot, scene: Scene, segs: list) -> tuple:
 
 def _self_margins(robot: Robot, scene: Scene, segs: list, capsules: tuple, box) -> Array:
     """Each self-collision candidate's margin (m, ``self_index``'s order, the clearance taken
-    off) ``(P,)``; ``capsules``: ``_capsules``' columns of ``segs``; ``box``: the camera body's
-    ``(R, t, h)``."""
+    off) ``(P,)``; ``capsules``: ``_capsules``' columns of ``segs`` (only their radii are read:
+    the ends are stacked from ``segs``); ``box``: the camera body's ``(R, t, h)``."""
     pairs, near = self_index(robot, segs)
     radius = capsules[2]
     # Each pair's ends stacked from the segments themselves: picked out of ``capsules``' columns
