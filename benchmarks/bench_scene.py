@@ -36,12 +36,12 @@ from jaxvis.bench.workloads import JOINT_SCHEMES
 from jaxvis.studies import clutter
 
 
-def _tasks(robot, cam, n: int, dtype):
+def _tasks(robot, cam, n: int):
     """``n`` of a study's random tasks (``jv.scenarios.random``, seed 0)."""
     return jv.scenarios.random(robot, cam, n, seed=0)
 
 
-def _scene(sc, robot, n: int, boxes: int, dtype):
+def _scene(sc, robot, n: int, boxes: int):
     """Every task's workcell as a study's ``[scene]`` draws it (``studies.clutter``, seed 0): the
     table under the target, ``boxes`` boxes around it (0: the table and the arm's body alone)."""
     return clutter.scenes(robot, sc, np.arange(n), 0, {"obstacles": boxes})
@@ -68,14 +68,14 @@ STEPS_OFF = (("all on", {}), ("self-collision off", dict(self_collision=False)),
              ("and the target no obstacle", dict(self_collision=False, self_occlusion=False, target_is_obstacle=False)))
 
 
-def _breakdown(robot, cam, cfg, dt) -> int:
+def _breakdown(robot, cam, cfg) -> int:
     """``--breakdown``: the margin kernel's flops a sample for 0 and 4 boxes, each check off in turn."""
-    sc = _tasks(robot, cam, 4, dt)
+    sc = _tasks(robot, cam, 4)
     print(f"image alone: {_kernel_flops(robot, cam, sc, cfg.border_px):,.0f} flops a sample (XLA's count)")
     print("| scene | " + " | ".join(name for name, _ in STEPS_OFF) + " |")
     print("| --- |" + " ---: |" * len(STEPS_OFF))
     for boxes in (0, 4):
-        base = _scene(sc, robot, 4, boxes, dt)
+        base = _scene(sc, robot, 4, boxes)
         counts = [_kernel_flops(robot, cam, dataclasses.replace(sc, scene=dataclasses.replace(base, **kw)), cfg.border_px)
                   for _, kw in STEPS_OFF]
         print(f"| {boxes} boxes | " + " | ".join(f"{c:,.0f}" for c in counts) + " |", flush=True)
@@ -97,14 +97,14 @@ def main(argv=None) -> int:
     cam = jv.cameras.xc_hr70(focal_mm=3.0, dtype=dt)
     cfg = jv.PlanConfig(schemes=JOINT_SCHEMES, samples=256, max_frames=0)
     if args.breakdown:
-        return _breakdown(robot, cam, cfg, dt)
-    sc = _tasks(robot, cam, args.n, dt)
+        return _breakdown(robot, cam, cfg)
+    sc = _tasks(robot, cam, args.n)
     work = args.n * 8 * len(JOINT_SCHEMES) * cfg.samples
     fn = lambda r, c, s: jax.vmap(jv.evaluate_direct, in_axes=(None, None, 0, None))(r, c, s, cfg)  # noqa: E731
     rows = {}
     for name, boxes, own in (("image alone", None, True), ("scene, no obstacles", 0, True),
                              ("  without self-collision", 0, False), ("scene, 4 boxes", 4, True)):
-        cell = None if boxes is None else dataclasses.replace(_scene(sc, robot, args.n, boxes, dt), self_collision=own)
+        cell = None if boxes is None else dataclasses.replace(_scene(sc, robot, args.n, boxes), self_collision=own)
         s = sc if cell is None else dataclasses.replace(sc, scene=cell)
         m = measure(fn, robot, cam, s, repeats=args.repeats)
         m.pop("_compiled")
