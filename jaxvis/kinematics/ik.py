@@ -49,6 +49,7 @@ from jaxvis._xla import (
     wrap_angle,
 )
 from jaxvis.kinematics import se3
+from jaxvis.kinematics.ik_seeds import SeedTable, build_seed_table, halton_starts, table_starts
 from jaxvis.kinematics.robot import Robot, _trig, axis_entries, fk, jacobian, joint_axes, joint_step
 from jaxvis.kinematics.se3 import Rt
 
@@ -667,25 +668,28 @@ class _SampledIKSolution(IKSolution):
 class NumericIK:
     """Settings of the numeric IK (static: they set shapes and loop counts).
 
-    ``seeds``: starts per pose, a Halton sequence over the joint limits (the same for every
-    pose; with ``q_ref`` given, ``q_ref`` replaces the first). ``branches``: distinct solutions
-    kept, the ``IKSolution``'s branch count (a general 6R arm has up to 16, a redundant arm a
-    continuum, from which the first ``branches`` distinct ones found are kept). ``iters``:
-    Levenberg-Marquardt steps per start. ``tol``: accepted residual, metres of flange position
-    plus radians of rotation (the float32 solve ends ~1e-6 from the pose). ``distinct_rad``: two
-    solutions closer than this in every joint (mod 2 pi) are one. ``damping`` (m^2) and
-    ``lm_factor``: the Levenberg-Marquardt damping ``lm_factor |e|^2 + damping`` (Sugihara's rule,
-    the squared residual plus a floor; a factor of 1 took about twice the steps from the same
-    starts). ``chain_steps``: the starts run one after another in one chain of ``seeds *
-    chain_steps`` steps, each until it settles on a solution or has taken ``iters`` steps, then
-    the next takes over (most converge in 7-15 steps: about half the steps of running every
-    start for all its ``iters``, 1.2-1.7x the poses a second on a 2-core CPU, the step's
-    bookkeeping taking part of the gain); starts the chain does not reach count as
-    unconverged. ``None``: every start runs all its ``iters`` steps, apart.
-    The defaults find 99.09 % of the UR5e's closed-form branches (``jaxvis bench``'s
-    ik_numeric_ur5e row, 2 x 10^4 float32 poses; ``chain_steps=None``: 99.16 %, 16 instead
-    of 18: 99.04 %); 16 ``iters`` found 98.5 %, 64 starts instead of 40 barely more (the
-    misses are slow convergence near singular branches, not unseeded ones).
+    ``seeds``: quasi-random starts per pose, a Halton sequence over the joint limits (the same
+    for every pose; with ``q_ref`` given, ``q_ref`` replaces the first). ``seed_table``: a
+    ``SeedTable`` (``NumericIK.for_robot``) whose starts for the pose, near its branches, run
+    before those (``kinematics.ik_seeds``); ``None``: the quasi-random starts alone.
+    ``branches``: distinct solutions kept, the ``IKSolution``'s branch count (a general 6R arm
+    has up to 16, a redundant arm a continuum, from which the first ``branches`` distinct ones
+    found are kept). ``iters``: Levenberg-Marquardt steps per start at most. ``tol``: accepted
+    residual, metres of flange position plus radians of rotation (the float32 solve ends ~1e-6
+    from the pose). ``distinct_rad``: two solutions closer than this in every joint (mod 2 pi)
+    are one. ``damping`` (m^2) and ``lm_factor``: the Levenberg-Marquardt damping ``lm_factor
+    |e|^2 + damping`` (Sugihara's rule, the squared residual plus a floor; a factor of 1 took
+    about twice the steps from the same starts). ``chain_steps``: the starts run one after
+    another in one chain of ``starts * chain_steps`` steps, each until it settles on a solution
+    (``SETTLED_ULPS``) or has taken ``iters`` steps, then the next takes over (most converge in
+    5-15 steps); starts the chain does not reach count as unconverged. ``None``: every start
+    runs all its ``iters`` steps, apart.
+
+    ik_numeric_ur5e (2 x 10^4 float32 poses, recall of the closed form's branches): the
+    defaults (40 starts, 16 steps each) find 99.05 %; ``for_robot``'s table (24 table starts
+    and 8 quasi-random, 8 steps each: 256 steps a pose against 640) 99.09 %, 1.8-2.2x the poses
+    a second. 16 ``iters`` found 98.5 %, 64 starts instead of 40 barely more (the misses are
+    slow convergence near singular branches, not unseeded ones).
     """
 
     seeds: int = 40
@@ -695,7 +699,19 @@ class NumericIK:
     distinct_rad: float = 1e-2
     damping: float = 1e-6
     lm_factor: float = 0.05
-    chain_steps: int | None = 18
+    chain_steps: int | None = 16
+    seed_table: SeedTable | None = None
+
+    @classmethod
+    def for_robot(cls, robot: Robot, *, bins=(8, 8, 8, 8), slots: int = 24, samples: int = 1_000_000,
+                  spread_rad=(1.0, 0.5), table_seed: int = 0, **settings) -> NumericIK:
+        """Settings with a start table for ``robot`` (``build_seed_table``; host call, a few
+        seconds): every pose starts from ``slots`` table starts near its branches, then
+        ``seeds`` quasi-random ones. Defaults ``seeds=8, iters=24, chain_steps=8`` (32 starts,
+        8 steps each on average), which ``settings`` override. On the UR5e it finds 99.1 % of the
+        closed form's branches in 256 steps a pose against 640 untabled (ik_numeric_ur5e)."""
+        table = build_seed_table(robot, bins=bins, slots=slots, samples=samples, spread_rad=spread_rad, seed=table_seed)
+        return cls(seed_table=table, **{"seeds": 8, "iters": 24, "chain_steps": 8, **settings})
 
     def __post_init__(self):
         for name in ("seeds", "branches", "iters"):
@@ -708,30 +724,9 @@ class NumericIK:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"NumericIK.{name}: must be a positive number, got {v!r}")
-
-
-def _primes(k: int) -> list[int]:
-    out, c = [], 2
-    while len(out) < k:
-        if all(c % p for p in out):
-            out.append(c)
-        c += 1
-    return out
-
-
-def halton(n_points: int, dim: int) -> np.ndarray:
-    """The first ``n_points`` of the Halton sequence in ``[0, 1)^dim`` (index 1 onwards, so no
-    point sits on a corner): well spread starts, the same on every call."""
-    out = np.empty((n_points, dim))
-    for j, base in enumerate(_primes(dim)):
-        for i in range(n_points):
-            f, r, k = 1.0, 0.0, i + 1
-            while k:
-                f /= base
-                r += f * (k % base)
-                k //= base
-            out[i, j] = r
-    return out
+        if self.seed_table is not None and not isinstance(self.seed_table, SeedTable):
+            raise ValueError(f"NumericIK.seed_table: must be a SeedTable (NumericIK.for_robot) or None, "
+                             f"got {type(self.seed_table).__name__}")
 
 
 def _rotation_error(Rt_target: tuple, R: tuple) -> tuple:
@@ -801,11 +796,16 @@ def _lm_solve(robot: Robot, target: Rt, q0: tuple, cfg: NumericIK):
     return q, jnp.sqrt(dot(e[:3], e[:3])), ang
 
 
-#: A start is done once its residual is under ``NumericIK.tol`` and its last step moved no joint
-#: by more than this many ulps of 1 rad: at the dtype's floor. (The residual alone is not enough:
+#: A start is done at the step that finds its residual under ``NumericIK.tol`` and moves no
+#: joint by more than this many ulps of 1 rad, and ends at that step's point: one step past the
+#: residual test, so at the dtype's floor (1.2e-4 rad in float32, 2.3e-13 in float64, from
+#: which one more step of a converging start is at rounding). The residual alone is not enough:
 #: near a singular pose it falls under ``tol`` while the joints still creep along a nearly flat
-#: direction towards the solution, by more than 1e-3 rad.)
-SETTLED_ULPS = 64
+#: direction towards the solution, by more than 1e-3 rad a step. (The test it replaces, 64 ulps
+#: on the step before, is under float32's rounding of the step near singular poses, so those
+#: starts ran all their ``iters``: ik_numeric_ur5e found 99.10 % at 18 steps a start, this test
+#: 99.05 % at 16, 98.90 % at 13.)
+SETTLED_ULPS = 1024
 
 
 def _lm_chain(robot: Robot, target: Rt, seeds: Array, cfg: NumericIK):
@@ -814,48 +814,58 @@ def _lm_chain(robot: Robot, target: Rt, seeds: Array, cfg: NumericIK):
     or has taken ``cfg.iters`` steps, and the next start takes over. Most starts converge in a
     few steps, so the chain reaches every start in far fewer steps than ``seeds * iters``;
     starts it does not reach are unconverged (``inf``). Returns each start's end point and
-    residual ``(S, n), (S,)`` like the starts run apart (``lax.map`` over ``_lm_solve``)."""
+    residual ``(S, n), (S,)`` like the starts run apart (``lax.map`` over ``_lm_solve``): a
+    settled start's point is one step past the residual's (so at the floor), an unsettled
+    one's is its last point, with its residual."""
     S, n = seeds.shape
     dt = seeds.dtype
     inf = jnp.asarray(jnp.inf, dt)
     settled = SETTLED_ULPS * jnp.finfo(dt).eps
 
     def body(_, state):
-        q, k, steps, last_dq, Q, R = state
+        q, k, steps, Q, R = state
         e, ang, stepped = _lm_step(robot, target, q, cfg)
-        err = jnp.sqrt(dot(e[:3], e[:3])) + ang
-        done = (k < S) & ((steps == cfg.iters) | ((err < cfg.tol) & (last_dq < settled)))
+        keep = keeper(q[0])  # read by the next start's select and the stored point: once (rule 3)
+        stepped = tuple(keep(x) for x in stepped)
+        err = keep(jnp.sqrt(dot(e[:3], e[:3])) + ang)
+        dq = functools.reduce(jnp.maximum, [jnp.abs(stepped[j] - q[j]) for j in range(n)])
+        conv = (err < cfg.tol) & (dq < settled)
+        done = (k < S) & ((steps == cfg.iters) | conv)
         slot = jnp.where(done, k, S)  # past the end: dropped
-        Q = Q.at[slot].set(jnp.stack(q), mode="drop")
+        Q = Q.at[slot].set(jnp.stack([jnp.where(conv, stepped[j], q[j]) for j in range(n)]), mode="drop")
         R = R.at[slot].set(jnp.where(jnp.isfinite(err), err, inf), mode="drop")
         nxt = seeds[jnp.minimum(k + 1, S - 1)]
-        dq = functools.reduce(jnp.maximum, [jnp.abs(stepped[j] - q[j]) for j in range(n)])
         out = tuple(jnp.where(done, nxt[j], stepped[j]) for j in range(n))
         k = k + done.astype(jnp.int32)
-        return (out, k, jnp.where(done, 0, steps + 1), jnp.where(done, inf, dq), Q, R)
+        return (out, k, jnp.where(done, 0, steps + 1), Q, R)
 
-    state = (tuple(seeds[0, j] for j in range(n)), jnp.int32(0), jnp.int32(0), inf,
+    state = (tuple(seeds[0, j] for j in range(n)), jnp.int32(0), jnp.int32(0),
              jnp.zeros((S, n), dt), jnp.full((S,), jnp.inf, dt))
     *_, Q, R = jax.lax.fori_loop(0, S * cfg.chain_steps, body, state)
     return Q, R
 
 
 def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK) -> NumericIKSolution:
-    """Multi-start Levenberg-Marquardt from ``cfg.seeds`` fixed starts, deduplicated into up to
-    ``cfg.branches`` distinct solutions (seed order: ``q_ref``'s solution first when it converges).
+    """Multi-start Levenberg-Marquardt from ``cfg.seeds`` fixed starts (after the pose's table
+    starts where ``cfg.seed_table`` is set), deduplicated into up to ``cfg.branches`` distinct
+    solutions (start order: ``q_ref``'s solution first when it converges).
 
     Every branch is finite: one without a solution holds the best start's end point and
     ``reachable = False``. Solutions lie in the limits by construction (``_lm_solve``), so
     ``within_limits`` is True wherever ``reachable`` is.
     """
-    n, S, B = robot.n, cfg.seeds, cfg.branches
+    n, B = robot.n, cfg.branches
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    width = jnp.minimum(hi - lo, _TWO_PI)
-    h = jnp.asarray(halton(S, n) - 0.5, T.dtype)
-    seeds = 0.5 * (lo + hi) + h * width  # (S, n)
+    target = se3.rt_from_matrix(T)
+    seeds = halton_starts(robot.qlim, cfg.seeds, T.dtype)  # (seeds, n)
     if q_ref is not None:
         seeds = seeds.at[0].set(jnp.clip(jnp.asarray(q_ref, T.dtype), lo, hi))
-    target = se3.rt_from_matrix(T)
+    if cfg.seed_table is not None and cfg.seed_table.n != n:
+        raise ValueError(f"NumericIK.seed_table: built for {cfg.seed_table.n} joints, the robot has {n}")
+    if cfg.seed_table is not None:  # the pose's table starts, after q_ref's and before the rest
+        tab = jnp.clip(_into_limits(table_starts(cfg.seed_table, target), lo, hi), lo, hi)
+        seeds = jnp.concatenate([seeds[:1], tab, seeds[1:]] if q_ref is not None else [tab, seeds], 0)
+    S = seeds.shape[0]
 
     def one(q0):
         q, ep, er = _lm_solve(robot, target, tuple(q0[j] for j in range(n)), cfg)

@@ -14,6 +14,7 @@ from helpers import np_fk
 
 import jaxvis as jv
 from jaxvis.kinematics import ik as ik_mod
+from jaxvis.kinematics import ik_seeds
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 
@@ -150,7 +151,7 @@ def test_the_chain_of_starts_ends_where_the_starts_run_apart_end(rng):
     Ts = jnp.asarray(np.stack([np_fk(robot, x) for x in q]))
     n, S = robot.n, cfg.seeds
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    seeds = 0.5 * (lo + hi) + jnp.asarray(ik_mod.halton(S, n) - 0.5) * jnp.minimum(hi - lo, 2 * np.pi)
+    seeds = 0.5 * (lo + hi) + jnp.asarray(ik_seeds.halton(S, n) - 0.5) * jnp.minimum(hi - lo, 2 * np.pi)
 
     def apart(T):
         target = jv.kinematics.se3.rt_from_matrix(T)
@@ -202,7 +203,7 @@ def test_a_bent_wrist_with_numeric_ik_set_solves():
 
 
 def test_halton_points():
-    h = ik_mod.halton(4, 2)
+    h = ik_seeds.halton(4, 2)
     np.testing.assert_allclose(h[:, 0], [0.5, 0.25, 0.75, 0.125])
     np.testing.assert_allclose(h[:, 1], [1 / 3, 2 / 3, 1 / 9, 4 / 9])
-    assert ik_mod.halton(40, 7).min() > 0 and ik_mod.halton(40, 7).max() < 1
+    assert ik_seeds.halton(40, 7).min() > 0 and ik_seeds.halton(40, 7).max() < 1
