@@ -432,15 +432,19 @@ def build(resolved: dict) -> Models:
 def _build_robot(spec: dict, dtype):
     """The catalogue arm ``spec["model"]``, or the URDF arm, checked against the file's hash."""
     from jaxvis.kinematics import robots
-    from jaxvis.kinematics.ik import prefer_closed_form
+    from jaxvis.kinematics.ik import NumericIK, ik_solver, prefer_closed_form
     from jaxvis.kinematics.robot import Robot
 
     if "urdf" not in spec:
         return getattr(robots, spec["model"])(dtype=dtype)
     data, _ = _read_file("robot.urdf", spec["urdf"], spec["urdf_sha256"], "arm")
     # a URDF of a spherical-wrist or Universal Robots arm is solved in closed form (as DH)
-    return prefer_closed_form(Robot.from_urdf(data.decode("utf-8", errors="replace"), spec.get("base_link"),
-                                              spec.get("tip_link"), dtype=dtype))
+    robot = prefer_closed_form(Robot.from_urdf(data.decode("utf-8", errors="replace"), spec.get("base_link"),
+                                               spec.get("tip_link"), dtype=dtype))
+    if ik_solver(robot) == "numeric" and robot.numeric_ik is None:
+        # any other arm: the numeric IK from its start table (built once, the same every time)
+        robot = dataclasses.replace(robot, numeric_ik=NumericIK.for_robot(robot))
+    return robot
 
 
 def camera(resolved: dict, focal_mm: float | None = None, fov_scale: float | None = None,

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import pathlib
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -76,6 +78,26 @@ def test_config_takes_a_urdf_arm(tmp_path):
         studyconfig.build(r)
     with pytest.raises(studyconfig.ConfigError, match=r"changed since the study was configured"):
         studyconfig.resolve(r)
+
+
+@pytest.mark.slow
+def test_config_gives_a_urdf_arm_without_a_closed_form_the_tabled_numeric_ik(tmp_path):
+    """A URDF arm no closed form solves (the UR5e with its wrist's fifth axis tilted) gets the
+    numeric IK with a start table for itself, the same table on every build."""
+    src = (pathlib.Path(__file__).resolve().parents[1] / "data" / "ur5e.urdf").read_text()
+    bent = src.replace('<origin xyz="0 0 0.0997" rpy="-1.5707963267948966 0 0"/>',
+                       '<origin xyz="0 0 0.0997" rpy="-1.3 0 0"/>')
+    assert bent != src
+    (tmp_path / "bent.urdf").write_text(bent)
+    (tmp_path / "study.toml").write_text('[robot]\nurdf = "bent.urdf"\n')
+    r = studyconfig.load(tmp_path / "study.toml")
+    robot = studyconfig.build(r).robot
+    assert jv.ik_solver(robot) == "numeric" and robot.numeric_ik.seed_table is not None
+    assert robot.numeric_ik == studyconfig.build(r).robot.numeric_ik
+    T = np.asarray(jv.fk(robot, np.full(6, 0.4)))
+    sol = jax.jit(jv.ik)(robot, jnp.asarray(T))
+    d = np.abs(np.angle(np.exp(1j * (np.asarray(sol.q) - 0.4)))).max(-1)
+    assert (d[np.asarray(sol.valid)] < 1e-3).any()
 
 
 def test_cli_config_error_exits_2_without_traceback(tmp_path, capsys):
