@@ -17,7 +17,8 @@ call (compiling every stage) is reported apart, then ``repeats`` calls are timed
 * ik: ``ik`` (all 8 branches) per pose, as returned (ik_ur5e: the same on a UR5e, the
   three-parallel-axes closed form); ik_q: ``vmap(lambda T: ik(robot, T).q)``, the
   obvious call for every branch's joints ``(N, 8, 6)``; ik_numeric_ur5e: the numeric
-  multi-start IK (``NumericIK`` defaults) forced on the UR5e, its row also giving
+  multi-start IK with the UR5e's start table (``NumericIK.for_robot``, built before the
+  timing) forced on the UR5e, its row also giving
   ``branch_recall``, the fraction of the closed form's valid branches it finds; ik_panda: the
   7-joint Panda's closed form at ``FREE_Q7_VALUES`` = 8 values of joint 7 (``ik_free_q7``, 64
   branches a pose);
@@ -131,7 +132,7 @@ def build(name: str, n: int, dtype, mode: str, devices: int = 1):
         robot = jv.robots.ur5e().astype(dtype)
         robot = robot.as_chain() if name == "visibility_chain" else robot
         if name == "ik_numeric_ur5e":
-            robot = dataclasses.replace(robot, numeric_ik=jv.NumericIK())
+            robot = dataclasses.replace(robot, numeric_ik=jv.NumericIK.for_robot(robot))
     if name in ("visibility_panda", "ik_panda"):
         robot = jv.robots.panda().astype(dtype)
     if name == "visibility_plumb_bob":
