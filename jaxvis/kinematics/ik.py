@@ -687,8 +687,8 @@ class NumericIK:
 
     ik_numeric_ur5e (2 x 10^4 float32 poses, recall of the closed form's branches): the
     defaults (40 starts, 16 steps each) find 99.05 %; ``for_robot``'s table (24 table starts
-    and 8 quasi-random, 8 steps each: 256 steps a pose against 640) 99.09 %, 1.8-2.2x the poses
-    a second. 16 ``iters`` found 98.5 %, 64 starts instead of 40 barely more (the misses are
+    and 8 quasi-random, 8 steps each: 256 steps a pose against 640) 99.10 %, about twice the
+    poses a second (2.0x, timed in turns in one process on 2 devices). 16 ``iters`` found 98.5 %, 64 starts instead of 40 barely more (the misses are
     slow convergence near singular branches, not unseeded ones).
     """
 
@@ -888,7 +888,7 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
     pick = first[None, :] & (rank[None, :] == jnp.arange(B)[:, None])  # (B, S)
     found = jnp.any(pick, axis=-1)
     best = Q[jnp.argmin(jnp.where(jnp.isfinite(res), res, jnp.inf))]
-    q = jnp.where(found[:, None], jnp.sum(jnp.where(pick[:, :, None], Q[None], 0.0), axis=1), best)
+    q = jnp.where(found[:, None], Q[jnp.argmax(pick, axis=-1)], best)  # a gather: no (B, S, n) sum
     if q_ref is not None:
         q = shift_into_limits(q, lo, hi, jnp.asarray(q_ref, q.dtype))
     if polish_steps:

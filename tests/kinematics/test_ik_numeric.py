@@ -51,7 +51,7 @@ def _fk_batch(robot, Q):
 @pytest.mark.parametrize("name", ["ur5e", "crs_a465"])
 def test_numeric_finds_the_closed_form_branches(name, rng):
     """Where a closed form exists, the numeric solver (forced) finds >= 98.5 % of its valid
-    branches on poses drawn in the limits (the benchmark measures 99.16 % on 2 x 10^4 UR5e poses
+    branches on poses drawn in the limits (the benchmark measures 99.05 % on 2 x 10^4 UR5e poses
     in float32), and each numeric solution is one of them or another true solution."""
     robot = getattr(jv.robots, name)()
     num = dataclasses.replace(robot, numeric_ik=jv.NumericIK())
