@@ -687,9 +687,11 @@ class NumericIK:
 
     ik_numeric_ur5e (2 x 10^4 float32 poses, recall of the closed form's branches): the
     defaults (40 starts, 16 steps each) find 99.05 %; ``for_robot``'s table (24 table starts
-    and 8 quasi-random, 8 steps each: 256 steps a pose against 640) 99.10 %, about twice the
-    poses a second (2.0x, timed in turns in one process on 2 devices). 16 ``iters`` found 98.5 %, 64 starts instead of 40 barely more (the misses are
-    slow convergence near singular branches, not unseeded ones).
+    and 8 quasi-random, 8 steps each: 256 steps a pose against 640) 99.10 %, at 2.0-2.1x the
+    poses a second (timed in turns in one process, 2 devices). Untabled, 16 ``iters`` found
+    98.5 % and 64 starts instead of 40 barely more; tabled, 7 steps a start found 98.97 %:
+    the misses are slow convergence near singular branches (a quarter of them end within
+    0.01 rad of the branch), not unseeded ones.
     """
 
     seeds: int = 40

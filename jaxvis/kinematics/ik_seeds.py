@@ -4,8 +4,8 @@ Turning joint 1 by ``phi`` turns the whole arm, flange included, about joint 1's
 turning the last joint by ``psi`` turns the flange about the last axis. So the solutions of a
 pose, less joint 1's share and the last joint's, depend on four numbers (``canonical``):
 
-* ``rho``, ``h`` (m): the distance of the wrist point (where the last axis meets its joint's
-  common normal, fixed in the flange frame) from joint 1's axis, and its height along it;
+* ``rho``, ``h`` (m): the distance of the wrist point (the last axis's point nearest the
+  flange origin, fixed in the flange frame) from joint 1's axis, and its height along it;
 * ``cos_u``, ``alpha_u``: the direction of the last axis, as its cosine with joint 1's axis and
   its azimuth about that axis measured from the wrist point's radial direction;
 
