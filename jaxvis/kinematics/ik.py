@@ -1057,8 +1057,10 @@ def check_spherical_wrist(robot: Robot, tol: float = 1e-9) -> None:
             )
 
 
-_NUMERIC_HINT = ("solve this arm numerically with dataclasses.replace(robot, numeric_ik=jaxvis.NumericIK()) "
-                 "(the closed form's structure is read from alpha alone, its lengths are checked here)")
+_NUMERIC_HINT = ("solve this arm numerically with dataclasses.replace(robot, "
+                 "numeric_ik=jaxvis.NumericIK.for_robot(robot)), a start table built in a few seconds, or "
+                 "jaxvis.NumericIK() without one (the closed form's structure is read from alpha alone, its "
+                 "lengths are checked here)")
 
 
 def check_closed_form(robot: Robot, tol: float = 1e-9) -> None:

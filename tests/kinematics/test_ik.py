@@ -636,7 +636,7 @@ def test_ur_structure_checks():
     ik_mod.check_closed_form(UR["ur5e"])
     with pytest.raises(ValueError, match=r"robot\.d\[1\]: must be 0 for the three-parallel-axes closed form"):
         ik_mod.check_closed_form(jv.robots.ur5e(d=[0.1625, 0.01, 0, 0.1333, 0.0997, 0.0996]))
-    with pytest.raises(ValueError, match=r"robot\.d\[1\]: must be 0.*numeric_ik=jaxvis\.NumericIK\(\)"):
+    with pytest.raises(ValueError, match=r"robot\.d\[1\]: must be 0.*numeric_ik=jaxvis\.NumericIK\.for_robot\(robot\)"):
         jv.ik(jv.robots.ur5e(d=[0.1625, 0.01, 0, 0.1333, 0.0997, 0.0996]), np.eye(4))
     with pytest.raises(ValueError, match="not a spherical-wrist structure"):
         ik_mod.check_spherical_wrist(UR["ur5e"])
