@@ -862,9 +862,9 @@ def _ik_numeric(robot: Robot, T: Array, q_ref, polish_steps: int, cfg: NumericIK
     seeds = halton_starts(robot.qlim, cfg.seeds, T.dtype)  # (seeds, n)
     if q_ref is not None:
         seeds = seeds.at[0].set(jnp.clip(jnp.asarray(q_ref, T.dtype), lo, hi))
-    if cfg.seed_table is not None and cfg.seed_table.n != n:
-        raise ValueError(f"NumericIK.seed_table: built for {cfg.seed_table.n} joints, the robot has {n}")
     if cfg.seed_table is not None:  # the pose's table starts, after q_ref's and before the rest
+        if cfg.seed_table.n != n:
+            raise ValueError(f"NumericIK.seed_table: built for {cfg.seed_table.n} joints, the robot has {n}")
         tab = jnp.clip(_into_limits(table_starts(cfg.seed_table, target), lo, hi), lo, hi)
         seeds = jnp.concatenate([seeds[:1], tab, seeds[1:]] if q_ref is not None else [tab, seeds], 0)
     S = seeds.shape[0]
